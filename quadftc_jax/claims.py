@@ -1,0 +1,143 @@
+"""The paper's Section 5 claims beside what a run measured, with a verdict and its criterion.
+
+Verdict rule for "about X s" claims: reproduced if measured <= 1.5 X, partly if <= 3 X, else not.
+Thresholds are stated in each row's ``criterion`` so a reader can disagree with them.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+
+from .metrics import EVENT_LABELS, Metrics
+
+REPRODUCED, PARTLY, NOT, UNTESTED = "reproduced", "partly", "not reproduced", "not evaluated"
+
+
+def _about(measured, claimed):
+    if not np.isfinite(measured):
+        return NOT
+    return REPRODUCED if measured <= 1.5 * claimed else PARTLY if measured <= 3.0 * claimed else NOT
+
+
+def _f(x, nd=3):
+    return "n/a" if x is None or not np.isfinite(x) else f"{float(x):.{nd}g}"
+
+
+def _ev(m: Metrics, label):
+    return EVENT_LABELS.index(label)
+
+
+def evaluate(m: dict, recs: dict) -> list[dict]:
+    """Claims rows from metrics ``m`` and records ``recs``, both keyed 'anftsmc' and 'asmc'."""
+    a, b = m["anftsmc"], m["asmc"]
+    ra, rb = recs["anftsmc"], recs["asmc"]
+    rows = []
+
+    def row(cid, where, claim, measured, verdict, criterion):
+        rows.append(dict(id=cid, section=where, claim=claim, measured=measured, verdict=verdict,
+                         criterion=criterion))
+
+    fch = [i for i in range(6) if np.isfinite(a.event_t[1 + i])]
+    err = np.array([a.fault_est_err[i] for i in fch])
+    tconv = np.array([a.fault_est_time[i] for i in fch])
+    v = REPRODUCED if np.all(err < 0.05) and np.all(tconv <= 3.0) else PARTLY if np.all(err < 0.1) else NOT
+    row("observer_2s", "5.1", "The RBFNN observer accurately approximates the control effectiveness in about 2 s.",
+        "; ".join(f"sigma{i + 1}: mean |err| after onset+2 s = {_f(a.fault_est_err[i])}, max = "
+                  f"{_f(a.fault_est_err_max[i])}, within 0.05 for good after {_f(a.fault_est_time[i])} s"
+                  for i in fch), v,
+        "reproduced: every faulted channel has mean error < 0.05 after onset + 2 s and stays within 0.05 "
+        "by 3 s; partly: mean error < 0.1")
+    row("tsekf_bias", "5.1", "The TSEKF has a minor estimation error under the load change.",
+        "no TSEKF in this build", UNTESTED, "needs the TSEKF estimator (a separate issue)")
+
+    s_att = float(np.max(a.settle_att))
+    row("att_1s", "5.2", "Attitude tracking converges in about 1 s.",
+        f"attitude errors within 0.02 rad after {_f(a.settle_att[0])}, {_f(a.settle_att[1])}, "
+        f"{_f(a.settle_att[2])} s (phi, theta, psi)", _about(s_att, 1.0), "slowest axis vs 1 s (rule above)")
+    s_pos = float(np.max(a.settle_pos))
+    row("pos_1p7s", "5.2", "Position tracking converges in about 1.7 s.",
+        f"position errors within 0.05 m after {_f(a.settle_pos[0])}, {_f(a.settle_pos[1])}, "
+        f"{_f(a.settle_pos[2])} s (x, y, z)", _about(s_pos, 1.7), "slowest axis vs 1.7 s (rule above)")
+
+    k = _ev(a, "load")
+    rec_t, peak = a.event_recovery_pos[k], float(np.max(a.event_peak_pos[k]))
+    row("load_pos_1p5s", "5.2", "The position loop handles the load change in about 1.2 s; errors converge in 1.5 s.",
+        f"after the load change (t = {_f(a.event_t[k])} s) peak |e| = {_f(peak)} m, back within 0.05 m "
+        f"after {_f(rec_t)} s", _about(rec_t, 1.5) if np.isfinite(rec_t) else NOT,
+        "recovery into the 0.05 m band vs 1.5 s (rule above)")
+    ratio = float(np.max(a.ppf_ratio))
+    row("ppf_kept", "5.2", "Disturbances cannot push the position errors out of the prescribed bounds.",
+        f"max |e|/(kappa mu) = {_f(a.ppf_ratio[0])}, {_f(a.ppf_ratio[1])}, {_f(a.ppf_ratio[2])} (x, y, z)",
+        REPRODUCED if ratio < 1.0 else NOT, "max ratio < 1 on every axis over the whole run")
+    pk_att = float(np.max(a.event_peak_att[k][:2]))
+    rec_att = a.event_recovery_att[k]
+    v = REPRODUCED if pk_att < 0.1 and rec_att <= 1.5 else PARTLY if pk_att < 0.1 else NOT
+    row("load_att", "5.2", "The attitude loop handles the mass change in 1 s with oscillations within 0.1 rad.",
+        f"peak |e_phi|, |e_theta| after the load change = {_f(pk_att)} rad; back within 0.02 rad for good "
+        f"after {_f(rec_att)} s", v, "reproduced: peak < 0.1 rad and recovery <= 1.5 s; partly: peak only")
+
+    fev = [_ev(a, f"fault_{c}") for c in ("y", "phi", "theta") if np.isfinite(a.event_t[_ev(a, f"fault_{c}")])]
+    pk = max(float(np.max(a.event_peak_att[e][:2])) for e in fev) if fev else np.nan
+    rc = max(float(np.nan_to_num(a.event_recovery_att[e], nan=np.inf)) for e in fev) if fev else np.nan
+    v = REPRODUCED if pk < 0.2 and rc <= 1.8 else PARTLY if pk < 0.2 else NOT
+    row("fault_att", "5.2", "After the faults, the curves converge within 1.2 s with amplitude within 0.2.",
+        f"worst attitude peak after a fault onset = {_f(pk)} rad; worst recovery into 0.02 rad = {_f(rc)} s",
+        v, "reproduced: peak < 0.2 rad and recovery <= 1.8 s; partly: peak only")
+
+    za, zb = float(a.event_peak_pos[k][2]), float(b.event_peak_pos[k][2])
+    row("asmc_load_z", "5.2", "The conventional ASMC can hardly compensate the load change; z is hit hardest.",
+        f"peak |e_z| after the load change: ANFTSMC {_f(za)} m, ASMC {_f(zb)} m (ratio {_f(zb / za)})",
+        REPRODUCED if zb >= 3 * za else PARTLY if zb > za else NOT, "reproduced: ASMC peak >= 3x ANFTSMC's")
+
+    def tail_max(r):
+        return float(np.max(np.abs(r.e_pos[r.t >= r.t[-1] - 3.0])))
+
+    ta, tb = tail_max(ra), tail_max(rb)
+    both_fly = not (a.crash_reason in (1, 2) or b.crash_reason in (1, 2))
+    row("both_survive_faults", "5.2", "Both controllers deal with the actuator failures and converge.",
+        f"max |e_pos| over the last 3 s: ANFTSMC {_f(ta)} m, ASMC {_f(tb)} m; no divergence or tilt crash: "
+        f"{both_fly}", REPRODUCED if both_fly and max(ta, tb) < 0.05 else PARTLY if both_fly else NOT,
+        "reproduced: both finite, tilt < 75 deg, last-3-s error < 0.05 m")
+
+    def worst_event(m):
+        return float(np.nanmax(m.event_peak_pos))
+
+    oa, ob = worst_event(a), worst_event(b)
+    row("less_overshoot", "5.2", "ANFTSMC has less overshoot than the conventional SMC.",
+        f"worst position peak in any event window: ANFTSMC {_f(oa)} m, ASMC {_f(ob)} m",
+        REPRODUCED if oa < ob else NOT, "ANFTSMC's worst event-window peak below ASMC's")
+    sa, sb = s_pos, float(np.max(b.settle_pos))
+    row("faster", "5.2", "ANFTSMC responds faster than the conventional SMC.",
+        f"position settling (slowest axis): ANFTSMC {_f(sa)} s, ASMC {_f(sb)} s",
+        REPRODUCED if sa < sb else NOT, "ANFTSMC settles first")
+    na, nb = float(np.linalg.norm(a.rms_pos)), float(np.linalg.norm(b.rms_pos))
+    row("more_precise", "5.2", "ANFTSMC has better tracking and higher steady precision than ASMC.",
+        f"|RMS e_pos| after 2 s: ANFTSMC {_f(na)} m, ASMC {_f(nb)} m", REPRODUCED if na < nb else NOT,
+        "ANFTSMC's RMS below ASMC's")
+    late = ra.t > 1.0
+    ur_all, ur_late = float(np.max(np.abs(ra.U_R))), float(np.max(np.abs(ra.U_R[late])))
+    v = REPRODUCED if ur_all <= 2.0 else PARTLY if ur_late <= 2.0 else NOT
+    row("torques_feasible", "5.2", "The control torques meet the characteristics of a UAV (Fig. 10).",
+        f"max |U_R| = {_f(ur_all)} N m over the run, {_f(ur_late)} N m after 1 s; max U_z = {_f(a.max_Uz)} N",
+        v, "reproduced: |U_R| <= 2 N m throughout (a ~0.2 m arm x ~10 N motor); partly: after 1 s only")
+    return rows
+
+
+def write(rows: list[dict], out_dir) -> tuple[str, str]:
+    """claims.json and claims.md in out_dir."""
+    pj, pm = os.path.join(out_dir, "claims.json"), os.path.join(out_dir, "claims.md")
+    with open(pj, "w") as f:
+        json.dump(rows, f, indent=2)
+    lines = ["# Section 5 claims vs this run", "",
+             "Verdict rule for 'about X s': reproduced if measured <= 1.5 X, partly if <= 3 X.", "",
+             "| id | sec. | paper claims | measured here | verdict | criterion |", "|---|---|---|---|---|---|"]
+    lines += [f"| {r['id']} | {r['section']} | {r['claim']} | {r['measured']} | **{r['verdict']}** | "
+              f"{r['criterion']} |" for r in rows]
+    counts = {v: sum(r["verdict"] == v for r in rows) for v in (REPRODUCED, PARTLY, NOT, UNTESTED)}
+    lines += ["", "Totals: " + ", ".join(f"{k}: {n}" for k, n in counts.items()), ""]
+    with open(pm, "w") as f:
+        f.write("\n".join(lines))
+    return pj, pm

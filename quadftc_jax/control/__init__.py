@@ -1,0 +1,1 @@
+"""Control laws: PPF transform, ANFTSMC, the ASMC baseline, outer-to-inner extraction, sign surrogates."""

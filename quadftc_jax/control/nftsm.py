@@ -1,0 +1,80 @@
+"""Adaptive nonsingular fast terminal sliding-mode laws (eqs 21-28 and 31-37, corrected [D1, D7]).
+
+All functions act on the three channels of a subsystem at once; ``g`` (the gains) are the (3,)
+slices of ``NFTSMGains`` for that subsystem.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+
+from ..model.dynamics import gyro
+from .surrogate import apow, spow
+
+
+class ChannelGains(NamedTuple):
+    """(3,) gains of one subsystem."""
+
+    alpha: jnp.ndarray
+    beta: jnp.ndarray
+    k1: jnp.ndarray
+    k2: jnp.ndarray
+    q: jnp.ndarray
+    p: jnp.ndarray
+    delta: jnp.ndarray
+    eps: jnp.ndarray
+
+
+def split_gains(n):
+    """(position, attitude) ChannelGains from NFTSMGains."""
+    pick = lambda sl: ChannelGains(n.alpha[sl], n.beta[sl], n.k1[sl], n.k2[sl], n.q[sl], n.p[sl],  # noqa: E731
+                                   n.delta[sl], n.eps[sl])
+    return pick(slice(0, 3)), pick(slice(3, 6))
+
+
+def surface(x, x_dot, g: ChannelGains):
+    """S = x + k1 spow(x, alpha) + k2 spow(x-dot, beta) (eq 21 with x = eta, eq 32 with x = e)."""
+    return x + g.k1 * spow(x, g.alpha) + g.k2 * spow(x_dot, g.beta)
+
+
+def nonsingular_term(x, x_dot, g: ChannelGains):
+    """-spow(x-dot, 2-beta)(1 + alpha k1 |x|^{alpha-1})/(beta k2): the equivalent term of eqs 24/33
+    with x-dot/|x-dot|^{beta-1} rewritten as spow(x-dot, 2-beta), finite at x-dot = 0 [D1b, D7]."""
+    lin = 1.0 + g.alpha * g.k1 * apow(x, g.alpha - 1.0)
+    return -spow(x_dot, 2.0 - g.beta) * lin / (g.beta * g.k2)
+
+
+def reaching_term(S, g: ChannelGains, sign_fn):
+    """-(q S + p sg(S)), the reaching law's switching part (eqs 26, 35)."""
+    return -(g.q * S + g.p * sign_fn(S, g.eps))
+
+
+def position_law(tr, e_dot, a_d, mu, mu_d, mu_dd, m_hat, sigma_hat, d_hat, grav, g: ChannelGains, sign_fn):
+    """Position ANFTSMC (eqs 21-28, §5).
+
+    tr = (eta, h, g_, h_dot, gdot_rest) from ``ppf.transform``; e_dot, a_d (= x-ddot_d), mu*, m_hat,
+    sigma_hat, d_hat: (3,); grav: (3,) = (0, 0, g). Returns (U (3,) [N], S (3,), m_hat-dot (3,)).
+    """
+    eta, h, gg, h_dot, gdot_rest = tr
+    eta_dot = h * gg
+    S = surface(eta, eta_dot, g)
+    # solves S-dot = -beta k2 |eta-dot|^{beta-1} h (q S + p sg S) for e-ddot [D1, D1c]
+    tau = (a_d - d_hat - gdot_rest - (h_dot / h) * gg + nonsingular_term(eta, eta_dot, g) / h
+           + reaching_term(S, g, sign_fn))
+    tau_p = tau + grav
+    U = m_hat * tau_p / sigma_hat
+    m_hat_dot = -g.delta * h * tau_p * S * g.beta * g.k2 * apow(eta_dot, g.beta - 1.0)
+    return U, S, m_hat_dot
+
+
+def attitude_law(e, e_dot, acc_ref, omega, J_hat, T_hat, sigma_hat, d_hat, k_drag, g: ChannelGains,
+                 sign_fn):
+    """Attitude ANFTSMC (eqs 31-37, §7). All arguments (3,). Returns (U_R, S, J_hat-dot, T_hat-dot)."""
+    S = surface(e, e_dot, g)
+    w = gyro(omega)
+    tau = -T_hat * w + acc_ref - d_hat + nonsingular_term(e, e_dot, g) + reaching_term(S, g, sign_fn)
+    U_R = (J_hat * tau + k_drag * omega * omega) / sigma_hat
+    gain = S * g.beta * g.k2 * apow(e_dot, g.beta - 1.0)
+    return U_R, S, -g.delta * tau * gain, w * gain

@@ -1,0 +1,1 @@
+"""Fault estimators that feed sigma-hat and d-hat to the controller."""

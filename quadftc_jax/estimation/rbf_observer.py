@@ -1,0 +1,59 @@
+"""RBFNN fault observer (eqs 10-14, corrected and completed in DERIVATION §8 [D6]).
+
+Observer state, one (12, 6) array: row 0 is X2-hat (estimate of X2 = (V, Omega)), rows 1-5 W-hat
+(5 neurons x 6 channels), rows 6-10 W_a, row 11 eps-hat. sigma-hat = W-hat^T Phi(X2) + eps-hat.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from ..model.dynamics import gyro, inertia_ratios
+from ..params import ObserverParams
+
+N_NEURONS = 5
+
+
+def observer_init(X2, dtype):
+    """X2-hat(0) = X2(0), W-hat = W_a = 0, eps-hat = 1 (so sigma-hat(0) = 1)."""
+    z = jnp.zeros((N_NEURONS, 6), dtype)
+    return jnp.concatenate([X2[None].astype(dtype), z, z, jnp.ones((1, 6), dtype)])
+
+
+def basis(X2, op: ObserverParams):
+    """Phi_j = exp(-|X2 - c_j 1|^2 / (2 b^2)), shape (5,)."""
+    diff = X2[None, :] - op.centers[:, None]
+    return jnp.exp(-jnp.sum(diff * diff, axis=1) / (2.0 * op.width**2))
+
+
+def estimates(obs, X2, op: ObserverParams):
+    """(sigma-hat (6,) unclipped, D-hat (6,), Phi (5,), X2-tilde (6,)) from the observer state."""
+    X2h, W, eps = obs[0], obs[1:1 + N_NEURONS], obs[-1]
+    phi = basis(X2, op)
+    sigma_hat = phi @ W + eps
+    err = X2h - X2
+    Pe = op.P * err
+    D_hat = -op.D_bar * Pe / (jnp.sqrt(jnp.sum(Pe * Pe)) + op.eps_D)
+    return sigma_hat, D_hat, phi, err
+
+
+def observer_rhs(obs, X2, U6, m, J, k_drag, g, op: ObserverParams):
+    """d/dt of the observer state (12, 6).
+
+    U6 = (applied U1..U3, U_R) (6,); m, J: the model mass and inertia the observer trusts (true or
+    adaptive, §8). a = B U6, B = diag(1/m, 1/m, 1/m, 1/J).
+    """
+    sigma_hat, D_hat, phi, err = estimates(obs, X2, op)
+    X2h, W, Wa = obs[0], obs[1:1 + N_NEURONS], obs[1 + N_NEURONS:1 + 2 * N_NEURONS]
+    a = U6 / jnp.concatenate([jnp.broadcast_to(m, (3,)), J])
+    Om = X2h[3:]
+    F = jnp.concatenate([jnp.zeros(2, obs.dtype), -jnp.broadcast_to(g, (1,)).astype(obs.dtype),
+                         inertia_ratios(J) * gyro(Om) - k_drag * Om * Om / J])
+    X2h_dot = F + a * sigma_hat + D_hat - op.L * err
+    Pa_err = op.P * a * err
+    W_dot = -op.k1 * phi[:, None] * Pa_err[None, :] - op.k4 * (W - Wa)
+    freeze = (jnp.sqrt(jnp.sum(W * W)) >= op.W_bar) & (jnp.sum(W * W_dot) > 0)
+    W_dot = jnp.where(freeze, 0.0, W_dot)
+    Wa_dot = op.k2 * (W - Wa)
+    eps_dot = -op.k3 * Pa_err
+    return jnp.concatenate([X2h_dot[None], W_dot, Wa_dot, eps_dot[None]])

@@ -1,0 +1,1 @@
+"""The world the controller flies in: plant, payload, faults, disturbance, reference."""

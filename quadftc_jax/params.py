@@ -1,0 +1,238 @@
+"""Parameter pytrees (data) and the static simulation config.
+
+Channel order everywhere: (x, y, z, phi, theta, psi). Arrays of shape (6,) hold the three position
+channels then the three attitude channels. Defaults are the paper's Section 5 values as corrected in
+DERIVATION.md (tags [Dn] refer to its §12).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import jax.numpy as jnp
+import numpy as np
+
+from .pytree import pytree_dataclass, static
+
+
+def _a(*v):
+    return np.asarray(v, dtype=np.float64)
+
+
+@pytree_dataclass
+class Vehicle:
+    """Quadrotor airframe (Qdrone-class, paper Sec. 5). Total mass m = m0 + rho, J = J0 + J_rho*rho."""
+
+    m0: Any  # () empty-vehicle mass [kg]
+    J0: Any  # (3,) empty-vehicle inertia [kg m^2]
+    J_rho: Any  # (3,) inertia added per kg of payload [m^2]
+    k_drag: Any  # (3,) rotational drag coefficients k_phi, k_theta, k_psi [N m s^2]
+    g: Any  # () gravity [m/s^2]
+
+    @staticmethod
+    def paper() -> "Vehicle":
+        return Vehicle(m0=2.0, J0=_a(0.04, 0.04, 0.08), J_rho=_a(0.05, 0.05, 0.02),
+                       k_drag=_a(6e-3, 6e-3, 6e-3), g=9.8)
+
+
+@pytree_dataclass
+class PPF:
+    """Prescribed-performance funnel mu(t) = (mu0 - mu_inf) exp(-lam t) + mu_inf, per position axis [D2]."""
+
+    mu0: Any  # (3,) initial funnel half-width [m]
+    mu_inf: Any  # (3,) steady-state half-width [m]
+    lam: Any  # (3,) decay rate [1/s] (the paper's "h_i")
+    kappa_l: Any  # (3,) lower bound factor: e > -kappa_l mu
+    kappa_u: Any  # (3,) upper bound factor: e < kappa_u mu
+
+    @staticmethod
+    def paper() -> "PPF":
+        one = np.ones(3)
+        return PPF(mu0=0.71 * one, mu_inf=0.18 * one, lam=0.75 * one, kappa_l=one.copy(), kappa_u=one.copy())
+
+
+@pytree_dataclass
+class NFTSMGains:
+    """ANFTSMC gains (eqs 21-37). (6,) arrays: 3 position channels then 3 attitude channels."""
+
+    alpha: Any  # (6,) power on eta / e, alpha > beta
+    beta: Any  # (6,) power on eta-dot / e-dot, 1 < beta < 2
+    k1: Any  # (6,) > 0
+    k2: Any  # (6,) > 0
+    q: Any  # (6,) linear reaching gain > 0
+    p: Any  # (6,) switching reaching gain > 0
+    delta: Any  # (6,) adaptation gains of m-hat (1:3) and J-hat (4:6), > 0
+    c: Any  # (3,) adaptation gains of T-hat, > 0
+    eps: Any  # (6,) boundary layer of the tanh sign (S units: eta for position, rad for attitude) [D8]
+    m_bounds: Any  # (2,) projection interval of m-hat [kg] (§13 / §11.3)
+    J_min: Any  # () lower projection bound of J-hat [kg m^2]
+
+    @staticmethod
+    def paper() -> "NFTSMGains":
+        o = np.ones(6)
+        return NFTSMGains(alpha=2.0 * o, beta=1.67 * o, k1=0.1 * o, k2=1.0 * o, q=1.7 * o, p=0.8 * o,
+                          delta=_a(0.3, 0.3, 0.5, 0.6, 0.6, 0.7), c=_a(1.2, 1.2, 1.0),
+                          eps=_a(0.1, 0.1, 0.1, 0.01, 0.01, 0.01), m_bounds=_a(1.0, 6.0), J_min=0.01)
+
+
+@pytree_dataclass
+class ASMCGains:
+    """Conventional adaptive SMC baseline [D9]: s = e-dot + c e, adaptive switching gain k-hat."""
+
+    c: Any  # (6,) surface slope [1/s]
+    lam: Any  # (6,) linear reaching gain [1/s]
+    gamma: Any  # (6,) adaptation rate of k-hat: dk/dt = gamma |s|
+    k0: Any  # (6,) k-hat(0)
+    eps: Any  # (6,) tanh boundary layer (m/s for position, rad/s for attitude)
+
+    @staticmethod
+    def paper() -> "ASMCGains":
+        o = np.ones(6)
+        return ASMCGains(c=_a(1.5, 1.5, 1.5, 4.0, 4.0, 4.0), lam=1.7 * o, gamma=2.0 * o, k0=0.8 * o,
+                         eps=_a(0.1, 0.1, 0.1, 0.01, 0.01, 0.01))
+
+
+@pytree_dataclass
+class ObserverParams:
+    """RBFNN fault observer (eqs 10-14, §8). 5 Gaussian neurons on X2 = (V, Omega)."""
+
+    centers: Any  # (5,) neuron centres c_j (each c_j = centers[j] * ones(6))
+    width: Any  # () Gaussian width b
+    L: Any  # () observer gain: L = -L * I (L > gamma)
+    P: Any  # (6,) diagonal of P
+    k1: Any  # () W-hat learning rate
+    k2: Any  # () W_a tracking rate
+    k3: Any  # () eps-hat learning rate
+    k4: Any  # () W-hat to W_a coupling
+    W_bar: Any  # () Frobenius bound of W-hat
+    gamma: Any  # () Theorem 1's gamma (checked: L > gamma)
+    D_bar: Any  # () bound of the disturbance estimate
+    eps_D: Any  # () boundary layer of the D-hat unit vector [D6e]
+    sigma_clip: Any  # (2,) sigma-hat is clipped to this interval before the controller uses it
+
+    @staticmethod
+    def paper() -> "ObserverParams":
+        return ObserverParams(centers=_a(-1.0, -0.5, 0.0, 0.5, 1.0), width=2.0, L=20.0,
+                              P=_a(30.0, 30.0, 0.3, 3.0, 3.0, 3.0), k1=1.0, k2=5.0, k3=0.5, k4=3.0,
+                              W_bar=32.4, gamma=4.35, D_bar=math.sqrt(6.0) * 0.1, eps_D=1.0,
+                              sigma_clip=_a(0.1, 1.5))
+
+
+@pytree_dataclass
+class Params:
+    """Everything numeric that is not the scenario: airframe, funnel, both controllers, observer."""
+
+    vehicle: Vehicle
+    ppf: PPF
+    nftsm: NFTSMGains
+    asmc: ASMCGains
+    observer: ObserverParams
+
+    @staticmethod
+    def paper() -> "Params":
+        return Params(Vehicle.paper(), PPF.paper(), NFTSMGains.paper(), ASMCGains.paper(),
+                      ObserverParams.paper())
+
+
+CONTROLLERS = ("anftsmc", "asmc")
+SIGNS = ("tanh", "exact")
+OBSERVER_MODELS = ("true", "adaptive")
+PLANTS = ("coupled", "decoupled")
+ESTIMATORS = ("rbf", "none")
+DTYPES = ("float32", "float64")
+
+
+@pytree_dataclass
+class SimConfig:
+    """Static choices (they change shapes or code paths; one compile per distinct config)."""
+
+    dt: float = static(1e-3)  # RK4 step [s]
+    horizon: float = static(25.0)  # simulated time [s]
+    log_every: int = static(10)  # record every k-th step
+    controller: str = static("anftsmc")  # "anftsmc" | "asmc"
+    sign: str = static("tanh")  # "tanh" (boundary layer, §10) | "exact"
+    estimator: str = static("rbf")  # ANFTSMC's fault estimator: "rbf" | "none" (sigma-hat = 1)
+    observer_model: str = static("true")  # m, J used by the observer: "true" | "adaptive" (§8)
+    plant: str = static("coupled")  # "coupled" | "decoupled" (U1..U3 act directly, §11.1)
+    yaw_source: str = static("measured")  # psi used by the extraction (§6): "measured" | "desired"
+    filter_wn: float = static(40.0)  # command filter natural frequency [rad/s]
+    filter_zeta: float = static(1.0)  # command filter damping
+    tilt_clip: float = static(math.radians(60.0))  # clip of desired phi, theta [rad]
+    dtype: str = static("float32")  # "float32" | "float64"
+
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.horizon / self.dt))
+
+    @property
+    def n_records(self) -> int:
+        return self.n_steps // self.log_every
+
+    @property
+    def jnp_dtype(self):
+        return jnp.float64 if self.dtype == "float64" else jnp.float32
+
+
+MAX_DT = 5e-3  # RK4 with the tanh boundary layer was checked stable up to here (tests/test_sim.py)
+
+
+def validate_config(cfg: SimConfig) -> None:
+    """Raise ValueError naming the field if the static config is invalid."""
+    for name, allowed in (("controller", CONTROLLERS), ("sign", SIGNS), ("estimator", ESTIMATORS),
+                          ("observer_model", OBSERVER_MODELS), ("plant", PLANTS),
+                          ("yaw_source", ("measured", "desired")), ("dtype", DTYPES)):
+        if getattr(cfg, name) not in allowed:
+            raise ValueError(f"config.{name} = {getattr(cfg, name)!r}; expected one of {allowed}")
+    if not (0 < cfg.dt <= MAX_DT):
+        raise ValueError(f"config.dt = {cfg.dt} s; must be in (0, {MAX_DT}] (RK4 on this loop)")
+    if not cfg.horizon > 0:
+        raise ValueError(f"config.horizon = {cfg.horizon} s; must be > 0")
+    if abs(cfg.n_steps * cfg.dt - cfg.horizon) > 1e-9 * max(1.0, cfg.horizon):
+        raise ValueError(f"config.horizon = {cfg.horizon} is not a whole number of dt = {cfg.dt} steps")
+    if not (isinstance(cfg.log_every, int) and cfg.log_every >= 1):
+        raise ValueError(f"config.log_every = {cfg.log_every!r}; must be an integer >= 1")
+    if cfg.n_steps % cfg.log_every:
+        raise ValueError(f"config.log_every = {cfg.log_every} must divide the {cfg.n_steps} steps")
+    if not (cfg.filter_wn > 0 and cfg.filter_zeta > 0 and cfg.filter_wn * cfg.dt < 0.5):
+        raise ValueError("config.filter_wn, filter_zeta must be > 0 with filter_wn*dt < 0.5")
+    if not (0 < cfg.tilt_clip < math.pi / 2):
+        raise ValueError("config.tilt_clip must be in (0, pi/2) rad")
+
+
+def _check(cond, msg):
+    if not bool(np.all(cond)):
+        raise ValueError(msg)
+
+
+def validate_params(p: Params) -> None:
+    """Raise ValueError naming the parameter if a physical or stability constraint is violated."""
+    v, f, n, a, o = p.vehicle, p.ppf, p.nftsm, p.asmc, p.observer
+    arr = lambda x: np.asarray(x, dtype=np.float64)  # noqa: E731
+    for name, x in (("vehicle.m0", v.m0), ("vehicle.J0", v.J0), ("vehicle.g", v.g)):
+        _check(arr(x) > 0, f"{name} = {arr(x)} must be > 0")
+    _check(arr(v.J_rho) >= 0, "vehicle.J_rho must be >= 0")
+    _check(arr(v.k_drag) >= 0, "vehicle.k_drag must be >= 0")
+    _check(arr(f.mu_inf) > 0, "ppf.mu_inf must be > 0")
+    _check(arr(f.mu0) >= arr(f.mu_inf), "ppf.mu0 must be >= ppf.mu_inf")
+    _check(arr(f.lam) >= 0, "ppf.lam must be >= 0")
+    _check((arr(f.kappa_l) > 0) & (arr(f.kappa_u) > 0), "ppf.kappa_l, ppf.kappa_u must be > 0")
+    beta = arr(n.beta)
+    _check((beta > 1) & (beta < 2), f"nftsm.beta = {beta} must satisfy 1 < beta < 2")
+    _check(arr(n.alpha) > beta, f"nftsm.alpha = {arr(n.alpha)} must be > beta = {beta}")
+    for name in ("k1", "k2", "q", "p", "delta", "c", "eps"):
+        x = arr(getattr(n, name))
+        _check(x > 0, f"nftsm.{name} = {x} must be > 0")
+    mb = arr(n.m_bounds)
+    _check((mb[0] > 0) & (mb[1] > mb[0]), f"nftsm.m_bounds = {mb} must satisfy 0 < low < high")
+    _check(arr(n.J_min) > 0, "nftsm.J_min must be > 0")
+    for name in ("c", "lam", "gamma", "eps"):
+        x = arr(getattr(a, name))
+        _check(x > 0, f"asmc.{name} = {x} must be > 0")
+    _check(arr(a.k0) >= 0, "asmc.k0 must be >= 0")
+    _check(arr(o.L) > arr(o.gamma), f"observer.L = {arr(o.L)} must exceed gamma = {arr(o.gamma)} (Theorem 1)")
+    for name in ("width", "P", "k1", "k2", "k3", "k4", "W_bar", "D_bar", "eps_D"):
+        x = arr(getattr(o, name))
+        _check(x > 0, f"observer.{name} = {x} must be > 0")
+    sc = arr(o.sigma_clip)
+    _check((sc[0] > 0) & (sc[1] > sc[0]), "observer.sigma_clip must satisfy 0 < low < high")

@@ -1,0 +1,244 @@
+"""The closed loop: one ODE (plant + command filter + adaptive laws + observer), RK4, lax.scan.
+
+This is the only module that knows how the parts meet. ``rollout`` is pure and jittable (vmap it
+over scenarios, keys or params); ``simulate`` validates inputs, handles the dtype and returns numpy.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple, Optional
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .control.asmc import asmc_attitude, asmc_position
+from .control.extraction import command_filter_rhs, extract
+from .control.nftsm import attitude_law, position_law, split_gains
+from .control.ppf import funnel, transform
+from .control.surrogate import SIGN_FUNCTIONS
+from .estimation.rbf_observer import estimates, observer_init, observer_rhs
+from .model.disturbance import disturbance
+from .model.dynamics import inertia_ratios, mass_inertia, plant_rhs, thrust_axis
+from .model.faults import sigma_at
+from .model.payload import load_at
+from .model.reference import reference_at
+from .params import Params, SimConfig, validate_config, validate_params
+from .pytree import cast_floats
+from .scenarios import Scenario, paper, validate_scenario
+
+DIVERGED = 1e6  # |plant state| above this counts as diverged
+
+
+class State(NamedTuple):
+    """Closed-loop state: four stacked arrays (few scan-carry leaves)."""
+
+    plant: jnp.ndarray  # (12,) P [m], V [m/s], Theta [rad], Omega [rad/s]
+    filt: jnp.ndarray  # (4,) phi_c, theta_c [rad], their rates [rad/s]
+    adapt: jnp.ndarray  # ANFTSMC (9,): m-hat (3,) [kg], J-hat (3,), T-hat (3,); ASMC (6,): k-hat
+    obs: Optional[jnp.ndarray]  # (12, 6) RBFNN observer state, None without an observer
+
+
+class Record(NamedTuple):
+    """One logged sample (stage 1 of a step). Stacked over time by ``rollout``: leading axis T."""
+
+    t: jnp.ndarray  # () [s]
+    pos: jnp.ndarray  # (3,) [m]
+    vel: jnp.ndarray  # (3,) [m/s]
+    att: jnp.ndarray  # (3,) Euler angles [rad]
+    omega: jnp.ndarray  # (3,) body rates [rad/s]
+    e_pos: jnp.ndarray  # (3,) position error P - P_d [m]
+    e_att: jnp.ndarray  # (3,) attitude error Theta - Theta_ref [rad]
+    att_ref: jnp.ndarray  # (3,) filtered attitude reference (phi_c, theta_c, psi_d) [rad]
+    att_des: jnp.ndarray  # (2,) unfiltered phi_d, theta_d from the extraction [rad]
+    U: jnp.ndarray  # (3,) commanded virtual force U1..U3 [N]
+    Uz: jnp.ndarray  # () total thrust [N]
+    U_R: jnp.ndarray  # (3,) torques [N m]
+    sigma: jnp.ndarray  # (6,) true effectiveness
+    sigma_hat: jnp.ndarray  # (6,) estimate used by the controller (1 without an estimator)
+    m: jnp.ndarray  # () true mass [kg]
+    m_hat: jnp.ndarray  # (3,) adaptive mass estimates (ASMC: the fixed nominal mass) [kg]
+    J: jnp.ndarray  # (3,) true inertia [kg m^2]
+    J_hat: jnp.ndarray  # (3,) adaptive inertia estimates (ASMC: nominal) [kg m^2]
+    mu: jnp.ndarray  # (3,) PPF half-width mu(t) [m]
+    S: jnp.ndarray  # (6,) sliding variables (ASMC: its linear surfaces)
+    d: jnp.ndarray  # (6,) true disturbance
+    d_hat: jnp.ndarray  # (6,) disturbance estimate used by the controller
+    alive: jnp.ndarray  # () bool, False once the state went non-finite (then frozen)
+
+
+class Nominal(NamedTuple):
+    """Take-off mass and inertia (t = 0): ASMC's model, ANFTSMC's initial estimates [D9, D14]."""
+
+    m: jnp.ndarray  # ()
+    J: jnp.ndarray  # (3,)
+
+
+def _project(x, x_dot, lo, hi):
+    """Zero the rate where it would push x out of [lo, hi]."""
+    out = ((x <= lo) & (x_dot < 0)) | ((x >= hi) & (x_dot > 0))
+    return jnp.where(out, 0.0, x_dot)
+
+
+def derivative(state: State, t, d, params: Params, scen: Scenario, nominal: Nominal, cfg: SimConfig):
+    """Closed-loop state derivative at time t with disturbance d (6,). Returns (State, Record)."""
+    dt_tol = 0.25 * cfg.dt
+    veh, ppf, op = params.vehicle, params.ppf, params.observer
+    sign_fn = SIGN_FUNCTIONS[cfg.sign]
+    x = state.plant
+    P, V, Th, Om = x[0:3], x[3:6], x[6:9], x[9:12]
+    X2 = jnp.concatenate([V, Om])
+    dtype = x.dtype
+    m, J, m_dot, J_dot = mass_inertia(veh, *load_at(scen.load, t, dt_tol))
+    sigma = sigma_at(scen.fault, t, dt_tol)
+    p_d, v_d, a_d = reference_at(scen.reference, t)
+    e, e_dot = P - p_d, V - v_d
+    grav = jnp.zeros(3, dtype).at[2].set(veh.g)
+    mu, mu_d, mu_dd = funnel(ppf, t)
+    psi_ext = Th[2] if cfg.yaw_source == "measured" else scen.reference.psi
+
+    if cfg.controller == "anftsmc":
+        m_hat, J_hat, T_hat = state.adapt[0:3], state.adapt[3:6], state.adapt[6:9]
+        if state.obs is not None:
+            sig_raw, d_hat, _, _ = estimates(state.obs, X2, op)
+            sigma_hat = jnp.clip(sig_raw, op.sigma_clip[0], op.sigma_clip[1])
+        else:
+            sigma_hat, d_hat = jnp.ones(6, dtype), jnp.zeros(6, dtype)
+        g_pos, g_att = split_gains(params.nftsm)
+        tr = transform(ppf, e, e_dot, mu, mu_d, mu_dd)
+        U, S_pos, m_hat_dot = position_law(tr, e_dot, a_d, mu, mu_d, mu_dd, m_hat, sigma_hat[:3],
+                                           d_hat[:3], grav, g_pos, sign_fn)
+        m_hat_dot = _project(m_hat, m_hat_dot, params.nftsm.m_bounds[0], params.nftsm.m_bounds[1])
+    else:
+        a = params.asmc
+        k_hat = state.adapt
+        m_hat, J_hat = jnp.broadcast_to(nominal.m, (3,)), nominal.J
+        sigma_hat, d_hat = jnp.ones(6, dtype), jnp.zeros(6, dtype)
+        U, S_pos = asmc_position(e, e_dot, a_d, k_hat[:3], nominal.m, grav, a.c[:3], a.lam[:3],
+                                 a.eps[:3], sign_fn)
+
+    Uz, phi_d, theta_d = extract(U, psi_ext, cfg.tilt_clip)
+    filt_dot, acc_c = command_filter_rhs(state.filt, jnp.stack([phi_d, theta_d]), cfg.filter_wn,
+                                         cfg.filter_zeta)
+    zero = jnp.zeros((), dtype)
+    att_ref = jnp.stack([state.filt[0], state.filt[1], scen.reference.psi + zero])
+    rate_ref = jnp.stack([state.filt[2], state.filt[3], zero])
+    acc_ref = jnp.stack([acc_c[0], acc_c[1], zero])
+    ea, ea_dot = Th - att_ref, Om - rate_ref
+
+    if cfg.controller == "anftsmc":
+        U_R, S_att, J_hat_dot, T_hat_dot = attitude_law(ea, ea_dot, acc_ref, Om, J_hat, T_hat,
+                                                        sigma_hat[3:], d_hat[3:], veh.k_drag, g_att,
+                                                        sign_fn)
+        J_hat_dot = _project(J_hat, J_hat_dot, params.nftsm.J_min, jnp.inf)
+        adapt_dot = jnp.concatenate([m_hat_dot, J_hat_dot, T_hat_dot])
+    else:
+        U_R, S_att = asmc_attitude(ea, ea_dot, acc_ref, Om, k_hat[3:], nominal.J, veh.k_drag, a.c[3:],
+                                   a.lam[3:], a.eps[3:], sign_fn)
+        adapt_dot = a.gamma * jnp.abs(jnp.concatenate([S_pos, S_att]))
+
+    force = thrust_axis(Th) * Uz if cfg.plant == "coupled" else U
+    x_dot = plant_rhs(x, force, U_R, m, J, m_dot, J_dot, sigma, d, veh)
+    if state.obs is not None:
+        m_o, J_o = (m, J) if cfg.observer_model == "true" else (m_hat[2], J_hat)
+        obs_dot = observer_rhs(state.obs, X2, jnp.concatenate([force, U_R]), m_o, J_o, veh.k_drag,
+                               veh.g, op)
+    else:
+        obs_dot = None
+    rec = Record(t=t, pos=P, vel=V, att=Th, omega=Om, e_pos=e, e_att=ea, att_ref=att_ref,
+                 att_des=jnp.stack([phi_d, theta_d]), U=U, Uz=Uz, U_R=U_R, sigma=sigma,
+                 sigma_hat=sigma_hat, m=m, m_hat=m_hat, J=J, J_hat=J_hat, mu=mu,
+                 S=jnp.concatenate([S_pos, S_att]), d=d, d_hat=d_hat, alive=jnp.array(True))
+    return State(x_dot, filt_dot, adapt_dot, obs_dot), rec
+
+
+def nominal_of(params: Params, scen: Scenario) -> Nominal:
+    m, J, _, _ = mass_inertia(params.vehicle, *load_at(scen.load, 0.0))
+    return Nominal(m, J)
+
+
+def initial_state(params: Params, scen: Scenario, cfg: SimConfig) -> State:
+    """x(0) = (p0, v0, 0, 0); estimates at their take-off values; filter at phi_d(0), theta_d(0)."""
+    dtype = cfg.jnp_dtype
+    nom = nominal_of(params, scen)
+    x0 = jnp.concatenate([scen.p0, scen.v0, jnp.zeros(6, dtype)]).astype(dtype)
+    if cfg.controller == "anftsmc":
+        adapt = jnp.concatenate([jnp.broadcast_to(nom.m, (3,)), nom.J, inertia_ratios(nom.J)])
+        obs = observer_init(jnp.concatenate([x0[3:6], x0[9:12]]), dtype) if cfg.estimator == "rbf" else None
+    else:
+        adapt, obs = params.asmc.k0, None
+    s = State(x0, jnp.zeros(4, dtype), adapt.astype(dtype), obs)
+    _, rec = derivative(s, jnp.zeros((), dtype), jnp.zeros(6, dtype), params, scen, nom, cfg)
+    return s._replace(filt=jnp.concatenate([rec.att_des, jnp.zeros(2, dtype)]))
+
+
+def rk4_step(f, state, t, dt):
+    """Classical RK4 on a pytree state; f(state, t) -> (state_dot, aux). Returns (new, aux at stage 1)."""
+    axpy = lambda s, k, h: jax.tree_util.tree_map(lambda a, b: a + h * b, s, k)  # noqa: E731
+    k1, aux = f(state, t)
+    k2, _ = f(axpy(state, k1, 0.5 * dt), t + 0.5 * dt)
+    k3, _ = f(axpy(state, k2, 0.5 * dt), t + 0.5 * dt)
+    k4, _ = f(axpy(state, k3, dt), t + dt)
+    new = jax.tree_util.tree_map(lambda s, a, b, c, e: s + (dt / 6.0) * (a + 2.0 * b + 2.0 * c + e),
+                                 state, k1, k2, k3, k4)
+    return new, aux
+
+
+def rollout(params: Params, scen: Scenario, key, cfg: SimConfig):
+    """One closed-loop run. Returns (Record stacked over cfg.n_records samples, final State).
+
+    Pure and jittable; vmap over any of params / scen / key. Every cfg.log_every-th step is logged.
+    A step that makes the state non-finite or larger than DIVERGED freezes the run (alive = False).
+    """
+    dtype = cfg.jnp_dtype
+    nom = nominal_of(params, scen)
+    dt = jnp.asarray(cfg.dt, dtype)
+    k = cfg.log_every
+
+    def step(carry, i):
+        state, alive = carry
+        t = i.astype(dtype) * dt
+        d = disturbance(key, i, scen.noise, dtype)
+        f = lambda s, tt: derivative(s, tt, d, params, scen, nom, cfg)  # noqa: E731
+        new, rec = rk4_step(f, state, t, dt)
+        leaves = jax.tree_util.tree_leaves(new)
+        ok = jnp.all(jnp.stack([jnp.all(jnp.isfinite(a)) for a in leaves])) & jnp.all(
+            jnp.abs(new.plant) < DIVERGED)
+        keep = alive & ok
+        new = jax.tree_util.tree_map(lambda a, b: jnp.where(keep, a, b), new, state)
+        return (new, keep), rec._replace(alive=alive)
+
+    def block(carry, b):
+        i0 = b * k
+        carry, rec = step(carry, i0)
+        if k > 1:
+            carry, _ = jax.lax.scan(lambda c, j: (step(c, i0 + j)[0], None), carry, jnp.arange(1, k))
+        return carry, rec
+
+    init = (initial_state(params, scen, cfg), jnp.array(True))
+    (final, _), recs = jax.lax.scan(block, init, jnp.arange(cfg.n_records))
+    return recs, final
+
+
+_rollout_jit = jax.jit(rollout)
+
+
+def simulate(scenario: Scenario | None = None, params: Params | None = None,
+             config: SimConfig | None = None, key=0):
+    """Validate, run one closed loop (jitted) and return its Record as numpy arrays.
+
+    scenario: default ``scenarios.paper()``; params: default ``Params.paper()``; config: default
+    ``SimConfig()``; key: int seed or a jax PRNG key (the disturbance draws).
+    """
+    scenario = paper() if scenario is None else scenario
+    params = Params.paper() if params is None else params
+    config = SimConfig() if config is None else config
+    validate_config(config)
+    validate_params(params)
+    validate_scenario(scenario)
+    with jax.enable_x64(config.dtype == "float64"):
+        key = jax.random.key(key) if isinstance(key, (int, np.integer)) else key
+        p = cast_floats(params, config.jnp_dtype)
+        s = cast_floats(scenario, config.jnp_dtype)
+        recs, _ = _rollout_jit(p, s, key, config)
+        return Record(*(np.asarray(a) for a in recs))

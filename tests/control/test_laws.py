@@ -1,0 +1,83 @@
+"""The control laws impose the reaching laws of DERIVATION §5 and §7 when the estimates are exact."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from quadftc_jax.control.extraction import extract
+from quadftc_jax.control.nftsm import attitude_law, position_law, split_gains, surface
+from quadftc_jax.control.ppf import funnel, transform
+from quadftc_jax.control.surrogate import SIGN_FUNCTIONS, apow
+from quadftc_jax.model.dynamics import inertia_ratios, plant_rhs, thrust_axis
+from quadftc_jax.model.reference import Reference, reference_at
+from quadftc_jax.params import PPF, NFTSMGains, Vehicle
+from quadftc_jax.pytree import cast_floats, replace
+from tests.conftest import x64
+
+
+def test_extraction_inverts_eq8():
+    rng = np.random.default_rng(1)
+    with x64():
+        for _ in range(20):
+            U = jnp.asarray(rng.normal(size=3) * [5, 5, 3] + [0, 0, 40])
+            psi = rng.uniform(-math.pi, math.pi)
+            Uz, phi, theta = extract(U, psi, math.radians(60))
+            np.testing.assert_allclose(thrust_axis(jnp.array([phi, theta, psi])) * Uz, U, rtol=1e-10)
+
+
+@pytest.mark.parametrize("sign", ["tanh", "exact"])
+def test_position_sdot_obeys_reaching_law(sign):
+    with x64():
+        ppf = cast_floats(replace(PPF.paper(), kappa_l=np.full(3, 0.7), kappa_u=np.full(3, 1.3)), jnp.float64)
+        ref = cast_floats(Reference.paper(), jnp.float64)
+        gp, _ = split_gains(cast_floats(NFTSMGains.paper(), jnp.float64))
+        sgn = SIGN_FUNCTIONS[sign]
+        m, sigma, grav = 3.0, jnp.array([0.8, 0.9, 0.7]), jnp.array([0.0, 0.0, 9.8])
+
+        def S_of(t, P, V):
+            p_d, v_d, _ = reference_at(ref, t)
+            e, ed = P - p_d, V - v_d
+            eta, h, g, _, _ = transform(ppf, e, ed, *funnel(ppf, t))
+            return surface(eta, h * g, gp)
+
+        t = 0.9
+        p_d, v_d, a_d = reference_at(ref, t)
+        P, V = p_d + jnp.array([0.1, -0.05, 0.08]), v_d + jnp.array([-0.2, 0.1, 0.05])
+        e, ed = P - p_d, V - v_d
+        tr = transform(ppf, e, ed, *funnel(ppf, t))
+        U, S, _ = position_law(tr, ed, a_d, *funnel(ppf, t), jnp.full(3, m), sigma, jnp.zeros(3), grav, gp, sgn)
+        acc = sigma * U / m - grav  # decoupled plant, exact estimates, d = 0
+        _, S_dot = jax.jvp(S_of, (t, P, V), (1.0, V, acc))
+        eta_dot = tr[1] * tr[2]
+        law = -gp.beta * gp.k2 * apow(eta_dot, gp.beta - 1) * tr[1] * (gp.q * S + gp.p * sgn(S, gp.eps))
+        np.testing.assert_allclose(S, S_of(t, P, V), rtol=1e-12)
+        np.testing.assert_allclose(S_dot, law, rtol=1e-8, atol=1e-10)
+
+
+def test_attitude_sdot_obeys_reaching_law():
+    with x64():
+        veh = cast_floats(Vehicle.paper(), jnp.float64)
+        _, ga = split_gains(cast_floats(NFTSMGains.paper(), jnp.float64))
+        sgn = SIGN_FUNCTIONS["tanh"]
+        J, sigma = jnp.array([0.14, 0.13, 0.12]), jnp.array([0.6, 0.9, 0.8])
+        ref = lambda t: jnp.array([0.1 * jnp.sin(2 * t), 0.2 * jnp.cos(t), math.pi / 3])  # noqa: E731
+        rate = jax.jacfwd(ref)
+        accel = jax.jacfwd(rate)
+
+        def S_of(t, Th, Om):
+            return surface(Th - ref(t), Om - rate(t), ga)
+
+        t = 0.4
+        Th, Om = ref(t) + jnp.array([0.05, -0.03, 0.02]), rate(t) + jnp.array([0.3, -0.1, 0.2])
+        U_R, S, _, _ = attitude_law(Th - ref(t), Om - rate(t), accel(t), Om, J, inertia_ratios(J), sigma,
+                                    jnp.zeros(3), veh.k_drag, ga, sgn)
+        x = jnp.concatenate([jnp.zeros(6), Th, Om])
+        Om_dot = plant_rhs(x, jnp.zeros(3), U_R, 4.0, J, 0.0, jnp.zeros(3), jnp.concatenate([jnp.ones(3), sigma]),
+                           jnp.zeros(6), veh)[9:12]
+        _, S_dot = jax.jvp(S_of, (t, Th, Om), (1.0, Om, Om_dot))
+        ed = Om - rate(t)
+        law = -ga.beta * ga.k2 * apow(ed, ga.beta - 1) * (ga.q * S + ga.p * sgn(S, ga.eps))
+        np.testing.assert_allclose(S_dot, law, rtol=1e-8, atol=1e-10)
