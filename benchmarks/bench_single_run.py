@@ -1,0 +1,81 @@
+"""Single-run throughput: compile time and RK4 steps/s of one 25 s paper run (batch 1).
+
+    python benchmarks/bench_single_run.py [--out benchmarks/out/single_run.json] [--repeats 5]
+
+Writes one record per (controller, dtype) with compile and run times (median and spread over
+repeats, block_until_ready before the clock stops) and the jax/jaxlib versions and CPU.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import time
+
+import jax
+import jax.numpy as jnp
+import jaxlib
+
+from quadftc_jax import Params, SimConfig, scenarios
+from quadftc_jax.pytree import cast_floats
+from quadftc_jax.sim import rollout
+
+
+def cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def bench(controller: str, dtype: str, repeats: int, log_every: int) -> dict:
+    cfg = SimConfig(controller=controller, dtype=dtype, log_every=log_every)
+    with jax.enable_x64(dtype == "float64"):
+        p = cast_floats(Params.paper(), cfg.jnp_dtype)
+        s = cast_floats(scenarios.paper(), cfg.jnp_dtype)
+        key = jax.random.key(0)
+        t0 = time.perf_counter()
+        compiled = jax.jit(rollout, static_argnums=3).lower(p, s, key, cfg).compile()
+        compile_s = time.perf_counter() - t0
+        jax.block_until_ready(compiled(p, s, key))  # warm-up
+        runs = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            jax.block_until_ready(compiled(p, s, key))
+            runs.append(time.perf_counter() - t0)
+    med = statistics.median(runs)
+    return {"controller": controller, "dtype": dtype, "batch": 1, "steps": cfg.n_steps, "log_every": log_every,
+            "compile_s": compile_s, "run_s_median": med, "run_s_min": min(runs), "run_s_max": max(runs),
+            "steps_per_s": cfg.n_steps / med, "repeats": repeats}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="benchmarks/out/single_run.json")
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--log-every", type=int, default=10)
+    args = ap.parse_args()
+    meta = {"jax": jax.__version__, "jaxlib": jaxlib.__version__, "device": str(jax.devices()[0].device_kind),
+            "cpu": cpu_model(), "cores": os.cpu_count(), "python": platform.python_version()}
+    records = []
+    for c in ("anftsmc", "asmc"):
+        for dt in ("float32", "float64"):
+            r = {**bench(c, dt, args.repeats, args.log_every), **meta}
+            print(f"{c:8s} {dt}: compile {r['compile_s']:.2f} s, run {r['run_s_median'] * 1e3:.1f} ms "
+                  f"({r['run_s_min'] * 1e3:.1f}-{r['run_s_max'] * 1e3:.1f}), {r['steps_per_s']:,.0f} RK4 steps/s")
+            records.append(r)
+    os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
+    with open(args.out, "w") as f:
+        json.dump(records, f, indent=2)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

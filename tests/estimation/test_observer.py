@@ -1,0 +1,62 @@
+"""The RBFNN observer of §8 converges to a constant fault in open loop (plant driven by known inputs)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from quadftc_jax.estimation.rbf_observer import estimates, observer_init, observer_rhs
+from quadftc_jax.model.dynamics import plant_rhs
+from quadftc_jax.params import ObserverParams, Vehicle
+from quadftc_jax.pytree import cast_floats
+
+
+def _run(sigma_true, T=10.0, dt=1e-3):
+    veh = cast_floats(Vehicle.paper(), jnp.float32)
+    op = cast_floats(ObserverParams.paper(), jnp.float32)
+    m, J = 4.0, jnp.array([0.14, 0.14, 0.12])
+    sig = jnp.asarray(sigma_true, jnp.float32)
+
+    def inputs(t):  # exciting (a = B U != 0) with zero-mean rates, so X2 stays near 0
+        c = jnp.cos(5.0 * t)
+        f = jnp.stack([4.0 * c, 4.0 * jnp.cos(6.0 * t), m * 9.8 / sig[2] + 4.0 * c])
+        tq = jnp.stack([0.4 * c, 0.4 * jnp.cos(6.0 * t), 0.3 * c])
+        return f, tq
+
+    def rhs(s, t):
+        x, obs = s
+        f, tq = inputs(t)
+        x_dot = plant_rhs(x, f, tq, m, J, 0.0, jnp.zeros(3), sig, jnp.zeros(6), veh)
+        X2 = jnp.concatenate([x[3:6], x[9:12]])
+        return (x_dot, observer_rhs(obs, X2, jnp.concatenate([f, tq]), m, J, veh.k_drag, veh.g, op))
+
+    def step(s, i):
+        t = i * dt
+        k1 = rhs(s, t)
+        add = lambda a, k, h: jax.tree_util.tree_map(lambda u, v: u + h * v, a, k)  # noqa: E731
+        k2 = rhs(add(s, k1, dt / 2), t + dt / 2)
+        k3 = rhs(add(s, k2, dt / 2), t + dt / 2)
+        k4 = rhs(add(s, k3, dt), t + dt)
+        new = jax.tree_util.tree_map(lambda u, a, b, c, d: u + dt / 6 * (a + 2 * b + 2 * c + d), s, k1, k2, k3, k4)
+        x, obs = new
+        sh = estimates(obs, jnp.concatenate([x[3:6], x[9:12]]), op)[0]
+        return new, sh
+
+    x0 = jnp.zeros(12, jnp.float32)
+    s0 = (x0, observer_init(jnp.zeros(6), jnp.float32))
+    _, sh = jax.jit(lambda s: jax.lax.scan(step, s, jnp.arange(int(T / dt))))(s0)
+    return np.asarray(sh)
+
+
+def test_observer_converges_to_constant_fault():
+    sigma = np.array([0.7, 0.85, 0.6, 0.8, 0.5, 0.9])
+    sh = _run(sigma)
+    tail = sh[-2000:]  # last 2 s
+    np.testing.assert_allclose(tail.mean(0), sigma, atol=0.015)
+    assert np.all(np.abs(tail - sigma).max(0) < 0.03)
+    assert np.all(np.abs(sh[:200].mean(0) - sigma) > 0.05 * (1 - sigma))  # it started from sigma-hat = 1
+    assert np.all(np.isfinite(sh))
+
+
+def test_observer_no_fault_stays_at_one():
+    sh = _run(np.ones(6), T=5.0)
+    np.testing.assert_allclose(sh[-1000:].mean(0), 1.0, atol=0.03)

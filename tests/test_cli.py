@@ -1,0 +1,60 @@
+import json
+
+import numpy as np
+import pytest
+
+from quadftc_jax import scenarios
+from quadftc_jax.cli import main
+from quadftc_jax.config import ConfigError, from_dict, load_toml
+
+NPZ = ("t", "e_pos", "att", "Uz", "sigma", "sigma_hat", "m", "m_hat")
+
+
+def test_simulate_writes_trajectory_metrics_and_plots(tmp_path):
+    out = tmp_path / "run"
+    rc = main(["simulate", "--scenario", "paper", "--controller", "anftsmc", "--noise", "0", "--horizon", "1",
+               "--out", str(out)])
+    assert rc == 0
+    tr = np.load(out / "trajectory.npz")
+    T = tr["t"].shape[0]
+    shapes = {"t": (T,), "e_pos": (T, 3), "att": (T, 3), "Uz": (T,), "sigma": (T, 6), "sigma_hat": (T, 6),
+              "m": (T,), "m_hat": (T, 3)}
+    for k in NPZ:
+        assert tr[k].shape == shapes[k], k
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["controller"] == "anftsmc" and "ppf_ratio" in m and "versions" in m
+    assert (out / "position_error.png").exists()
+
+
+def test_paper_toml_is_the_paper_scenario():
+    scen, params, cfg, seed = load_toml("sweeps/paper.toml")
+    ref = scenarios.paper()
+    for name in ("kind", "t0", "severity", "amp", "omega", "phase"):
+        np.testing.assert_allclose(getattr(scen.fault, name), getattr(ref.fault, name))
+    np.testing.assert_allclose(scen.v0, ref.v0)
+    assert cfg.horizon == 25.0 and cfg.controller == "anftsmc" and seed == 0
+
+
+@pytest.mark.parametrize("cfg, msg", [
+    ({"scenrio": "paper"}, "scenrio"),
+    ({"sim": {"dtt": 0.001}}, "sim.dtt"),
+    ({"gains": {"nftsm": {"alpah": 2.0}}}, "gains.nftsm.alpah"),
+    ({"gains": {"nftsm": {"alpha": [1, 2]}}}, "shape"),
+    ({"fault": [{"channel": "w", "kind": "step", "severity": 0.1, "t0": 1}]}, "channel"),
+    ({"load": {"family": "cubic"}}, "load.family"),
+    ({"scenario": "mars"}, "mars"),
+])
+def test_bad_config_is_refused(cfg, msg):
+    with pytest.raises(ValueError, match=msg):
+        from_dict(cfg)
+
+
+def test_cli_reports_errors_without_traceback(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[gains.nftsm]\nbeta = 2.5\n[sim]\nhorizon = 0.1\n")
+    assert main(["simulate", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "beta" in capsys.readouterr().err
+    broken = tmp_path / "broken.toml"
+    broken.write_text("scenario = \n")
+    assert main(["simulate", str(broken)]) == 2
+    assert isinstance(ConfigError("x"), ValueError)

@@ -1,0 +1,32 @@
+"""The one full 25 s paper run, through `quadftc reproduce` (marked slow; part of the default suite)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from quadftc_jax.cli import main
+
+
+@pytest.mark.slow
+def test_reproduce_paper_run(tmp_path):
+    assert main(["reproduce", "--out", str(tmp_path)]) == 0
+    for f in ["metrics.json", "claims.md", "claims.json", "trajectory_anftsmc.npz", "trajectory_asmc.npz",
+              "fig4_mass.png", "fig5_faults.png", "fig6_x_error.png", "fig7_y_error.png", "fig8_z_error.png",
+              "fig9_attitude_error.png", "fig10_inputs.png"]:
+        assert (tmp_path / f).stat().st_size > 0, f
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    a, b = m["anftsmc"], m["asmc"]
+    tr = np.load(tmp_path / "trajectory_anftsmc.npz")
+    assert tr["t"].shape == (25000,) and tr["alive"].all()
+    assert np.all(np.isfinite(tr["pos"])) and np.all(np.isfinite(tr["sigma_hat"]))
+    assert not a["crash"], a["crash_reason"]
+    assert max(a["ppf_ratio"]) < 1.0  # never leaves the prescribed funnel
+    assert np.linalg.norm(a["rms_pos"]) < 0.02 and max(a["rms_pos"]) < 0.02  # RMS after 2 s under 2 cm
+    load = a["event_labels"].index("load")
+    assert a["event_peak_pos"][load][2] < 0.25 * b["event_peak_pos"][load][2]  # z after the load change
+    # the observer tracks the 40 % roll-channel step within 2 s (sigma4, onset 12 s)
+    assert a["fault_est_err"][3] < 0.01 and a["fault_est_time"][3] < 2.0
+    rows = {r["id"]: r for r in json.loads((tmp_path / "claims.json").read_text())}
+    assert rows["ppf_kept"]["verdict"] == "reproduced" and rows["asmc_load_z"]["verdict"] == "reproduced"
+    assert all(r["verdict"] in ("reproduced", "partly", "not reproduced", "not evaluated") for r in rows.values())

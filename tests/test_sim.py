@@ -1,0 +1,136 @@
+import json
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from quadftc_jax import Params, SimConfig, metrics, scenarios, simulate
+from quadftc_jax.estimation.rbf_observer import observer_init, observer_rhs
+from quadftc_jax.model.dynamics import plant_rhs
+from quadftc_jax.pytree import cast_floats, replace
+from quadftc_jax.sim import rk4_step
+
+SHORT = SimConfig(horizon=1.0, log_every=10)
+
+
+def test_rk4_error_falls_16x_when_dt_halves():
+    """The integrator on the smooth part of the loop (plant + observer, smooth inputs)."""
+    with jax.enable_x64(True):
+        p = cast_floats(Params.paper(), jnp.float64)
+        sig = jnp.array([0.9, 0.8, 0.7, 0.6, 0.9, 1.0])
+        m, J = 4.0, jnp.array([0.14, 0.14, 0.12])
+
+        def f(s, t):
+            x, obs = s
+            F = jnp.stack([3 * jnp.sin(2 * t), 2 * jnp.cos(3 * t), 45 + 5 * jnp.sin(t)])
+            tq = jnp.stack([0.4 * jnp.sin(4 * t), 0.3 * jnp.cos(2 * t), 0.1 * jnp.sin(t)])
+            X2 = jnp.concatenate([x[3:6], x[9:12]])
+            return (plant_rhs(x, F, tq, m, J, 0.0, jnp.zeros(3), sig, jnp.zeros(6), p.vehicle),
+                    observer_rhs(obs, X2, jnp.concatenate([F, tq]), m, J, p.vehicle.k_drag, p.vehicle.g,
+                                 p.observer)), None
+
+        def solve(dt, T=2.0):
+            s = (jnp.zeros(12).at[5].set(0.5), observer_init(jnp.zeros(6).at[2].set(0.5), jnp.float64))
+            body = lambda c, i: (rk4_step(f, c, i * dt, dt)[0], None)  # noqa: E731
+            return jnp.concatenate([a.ravel() for a in jax.lax.scan(body, s, jnp.arange(int(round(T / dt))))[0]])
+
+        ref = solve(1.25e-3)
+        e = [float(jnp.max(jnp.abs(solve(dt) - ref))) for dt in (2e-2, 1e-2, 5e-3)]
+        assert 12 < e[0] / e[1] < 20 and 12 < e[1] / e[2] < 20, e
+
+
+def test_same_key_same_numbers_other_key_differs():
+    s = scenarios.paper()
+    a, b = simulate(s, config=SHORT, key=3), simulate(s, config=SHORT, key=3)
+    c = simulate(s, config=SHORT, key=4)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x, y)
+    assert not np.array_equal(a.pos, c.pos)
+    assert np.all(np.abs(a.d) <= 0.1 + 1e-7) and np.abs(a.d).max() > 0.05
+
+
+def test_noise_zero_is_deterministic_in_key():
+    s = scenarios.with_noise(scenarios.paper(), 0.0)
+    np.testing.assert_array_equal(simulate(s, config=SHORT, key=1).pos, simulate(s, config=SHORT, key=2).pos)
+
+
+def test_log_every_subsamples_the_same_run():
+    s = scenarios.paper()
+    r1 = simulate(s, config=replace(SHORT, log_every=1), key=0)
+    r10 = simulate(s, config=SHORT, key=0)
+    assert r1.t.shape == (1000,) and r10.t.shape == (100,)
+    np.testing.assert_allclose(r10.pos, r1.pos[::10], atol=1e-6)
+    np.testing.assert_allclose(r10.t, r1.t[::10], atol=1e-6)
+
+
+@pytest.mark.parametrize("cfg", [SimConfig(horizon=1.0, controller="asmc"),
+                                 SimConfig(horizon=1.0, estimator="none"),
+                                 SimConfig(horizon=1.0, observer_model="adaptive"),
+                                 SimConfig(horizon=1.0, sign="exact", yaw_source="desired")])
+def test_variants_run_finite(cfg):
+    r = simulate(scenarios.paper(), config=cfg)
+    assert r.alive.all() and np.all(np.isfinite(r.pos))
+    assert np.abs(r.e_pos[-1]).max() < 0.7 * np.abs(r.e_pos[0]).max()  # converging after 1 s
+
+
+def test_zero_initial_velocity_diverges_coupled_is_flagged_and_decoupled_converges():
+    """DERIVATION §11.1: V(0) = 0 leaves the funnel (coupled); the decoupled plant converges."""
+    s = scenarios.with_zero_initial_velocity(scenarios.nofault())
+    cfg = SimConfig(horizon=2.0, log_every=1)
+    r = simulate(s, config=cfg)
+    m = metrics.run_metrics(r, s, Params.paper().ppf, cfg)
+    assert bool(m.crash) and metrics.CRASH_REASONS[int(m.crash_reason)] in ("ppf", "nonfinite", "tilt")
+    assert float(m.crash_time) < 1.0
+    d = metrics.to_jsonable(m)
+    json.dumps(d, allow_nan=False)  # no NaN leaks into the summary
+    dec = replace(cfg, plant="decoupled")
+    r2 = simulate(s, config=dec)
+    m2 = metrics.run_metrics(r2, s, Params.paper().ppf, dec)
+    assert not bool(m2.crash) and float(np.max(m2.ppf_ratio)) < 1.0
+
+
+def test_nonfinite_run_is_frozen_and_flagged():
+    p = Params.paper()
+    s = replace(scenarios.paper(), noise=np.full(6, 1e30))  # absurd disturbance overflows float32
+    r = simulate(s, p, SHORT)
+    assert not r.alive[-1] and np.all(np.isfinite(r.pos))
+    m = metrics.run_metrics(r, s, p.ppf, SHORT)
+    assert metrics.CRASH_REASONS[int(m.crash_reason)] == "nonfinite"
+    json.dumps(metrics.to_jsonable(m), allow_nan=False)
+
+
+def test_float32_and_float64_agree_on_early_metrics():
+    s = scenarios.paper()
+    out = {}
+    for dt in ("float32", "float64"):
+        cfg = SimConfig(horizon=4.0, log_every=1, dtype=dt)
+        out[dt] = metrics.run_metrics(simulate(s, config=cfg), s, Params.paper().ppf, cfg)
+    a, b = out["float32"], out["float64"]
+    np.testing.assert_allclose(a.settle_pos, b.settle_pos, atol=0.02)
+    np.testing.assert_allclose(a.ppf_ratio, b.ppf_ratio, rtol=1e-2)
+    np.testing.assert_allclose(a.rms_pos, b.rms_pos, rtol=5e-2, atol=1e-4)
+
+
+@pytest.mark.parametrize("change, field", [
+    (lambda p, s, c: (replace(p, nftsm=replace(p.nftsm, beta=np.full(6, 2.1))), s, c), "beta"),
+    (lambda p, s, c: (replace(p, nftsm=replace(p.nftsm, alpha=np.full(6, 1.5))), s, c), "alpha"),
+    (lambda p, s, c: (replace(p, vehicle=replace(p.vehicle, m0=-1.0)), s, c), "m0"),
+    (lambda p, s, c: (replace(p, observer=replace(p.observer, L=3.0)), s, c), "observer.L"),
+    (lambda p, s, c: (p, s, replace(c, dt=0.02)), "dt"),
+    (lambda p, s, c: (p, s, replace(c, log_every=7)), "log_every"),
+    (lambda p, s, c: (p, s, replace(c, controller="pid")), "controller"),
+    (lambda p, s, c: (p, replace(s, fault=replace(s.fault, severity=np.full(6, 1.5))), c), "severity"),
+    (lambda p, s, c: (p, replace(s, load=replace(s.load, rho0=-2.0)), c), "rho0"),
+])
+def test_bad_input_is_refused_with_the_field_named(change, field):
+    p, s, c = change(Params.paper(), scenarios.paper(), SHORT)
+    with pytest.raises(ValueError, match=field):
+        simulate(s, p, c)
+
+
+def test_tilt_clip_bounds_desired_angles():
+    s = replace(scenarios.nofault(), p0=np.array([-0.6, 1.2, 0.0]))
+    r = simulate(s, config=replace(SHORT, log_every=1))
+    assert np.all(np.abs(r.att_des) <= math.radians(60) + 1e-6)
