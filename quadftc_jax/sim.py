@@ -14,7 +14,7 @@ import numpy as np
 
 from .control.asmc import asmc_attitude, asmc_position
 from .control.extraction import command_filter_rhs, extract
-from .control.nftsm import attitude_law, position_law, split_gains
+from .control.nftsm import attitude_law, position_law, sliding_terms, split_gains
 from .control.ppf import funnel, transform
 from .control.surrogate import SIGN_FUNCTIONS
 from .estimation.rbf_observer import estimates, observer_init, observer_rhs
@@ -96,6 +96,10 @@ def derivative(state: State, t, d, params: Params, scen: Scenario, nominal: Nomi
     grav = jnp.zeros(3, dtype).at[2].set(veh.g)
     mu, mu_d, mu_dd = funnel(ppf, t)
     psi_ext = Th[2] if cfg.yaw_source == "measured" else scen.reference.psi
+    zero = jnp.zeros((), dtype)
+    att_ref = jnp.stack([state.filt[0], state.filt[1], scen.reference.psi + zero])
+    rate_ref = jnp.stack([state.filt[2], state.filt[3], zero])
+    ea, ea_dot = Th - att_ref, Om - rate_ref
 
     if cfg.controller == "anftsmc":
         m_hat, J_hat, T_hat = state.adapt[0:3], state.adapt[3:6], state.adapt[6:9]
@@ -106,8 +110,12 @@ def derivative(state: State, t, d, params: Params, scen: Scenario, nominal: Nomi
             sigma_hat, d_hat = jnp.ones(6, dtype), jnp.zeros(6, dtype)
         g_pos, g_att = split_gains(params.nftsm)
         tr = transform(ppf, e, e_dot, mu, mu_d, mu_dd)
-        U, S_pos, m_hat_dot = position_law(tr, e_dot, a_d, mu, mu_d, mu_dd, m_hat, sigma_hat[:3],
-                                           d_hat[:3], grav, g_pos, sign_fn)
+        # the attitude error depends on the state only (filter + Theta), so all six channels'
+        # fractional powers and signs are evaluated together
+        terms = sliding_terms(jnp.concatenate([tr[0], ea]), jnp.concatenate([tr[1] * tr[2], ea_dot]),
+                              params.nftsm, sign_fn)
+        U, m_hat_dot = position_law(tr, tuple(v[:3] for v in terms), a_d, m_hat, sigma_hat[:3], d_hat[:3],
+                                    grav, g_pos)
         m_hat_dot = _project(m_hat, m_hat_dot, params.nftsm.m_bounds[0], params.nftsm.m_bounds[1])
     else:
         a = params.asmc
@@ -120,22 +128,19 @@ def derivative(state: State, t, d, params: Params, scen: Scenario, nominal: Nomi
     Uz, phi_d, theta_d = extract(U, psi_ext, cfg.tilt_clip)
     filt_dot, acc_c = command_filter_rhs(state.filt, jnp.stack([phi_d, theta_d]), cfg.filter_wn,
                                          cfg.filter_zeta)
-    zero = jnp.zeros((), dtype)
-    att_ref = jnp.stack([state.filt[0], state.filt[1], scen.reference.psi + zero])
-    rate_ref = jnp.stack([state.filt[2], state.filt[3], zero])
     acc_ref = jnp.stack([acc_c[0], acc_c[1], zero])
-    ea, ea_dot = Th - att_ref, Om - rate_ref
 
     if cfg.controller == "anftsmc":
-        U_R, S_att, J_hat_dot, T_hat_dot = attitude_law(ea, ea_dot, acc_ref, Om, J_hat, T_hat,
-                                                        sigma_hat[3:], d_hat[3:], veh.k_drag, g_att,
-                                                        sign_fn)
+        U_R, J_hat_dot, T_hat_dot = attitude_law(tuple(v[3:] for v in terms), acc_ref, Om, J_hat, T_hat,
+                                                 sigma_hat[3:], d_hat[3:], veh.k_drag, g_att)
+        S = terms[0]
         J_hat_dot = _project(J_hat, J_hat_dot, params.nftsm.J_min, jnp.inf)
         adapt_dot = jnp.concatenate([m_hat_dot, J_hat_dot, T_hat_dot])
     else:
         U_R, S_att = asmc_attitude(ea, ea_dot, acc_ref, Om, k_hat[3:], nominal.J, veh.k_drag, a.c[3:],
                                    a.lam[3:], a.eps[3:], sign_fn)
-        adapt_dot = a.gamma * jnp.abs(jnp.concatenate([S_pos, S_att]))
+        S = jnp.concatenate([S_pos, S_att])
+        adapt_dot = a.gamma * jnp.abs(S)
 
     force = thrust_axis(Th) * Uz if cfg.plant == "coupled" else U
     x_dot = plant_rhs(x, force, U_R, m, J, m_dot, J_dot, sigma, d, veh)
@@ -148,7 +153,7 @@ def derivative(state: State, t, d, params: Params, scen: Scenario, nominal: Nomi
     rec = Record(t=t, pos=P, vel=V, att=Th, omega=Om, e_pos=e, e_att=ea, att_ref=att_ref,
                  att_des=jnp.stack([phi_d, theta_d]), U=U, Uz=Uz, U_R=U_R, sigma=sigma,
                  sigma_hat=sigma_hat, m=m, m_hat=m_hat, J=J, J_hat=J_hat, mu=mu,
-                 S=jnp.concatenate([S_pos, S_att]), d=d, d_hat=d_hat, alive=jnp.array(True))
+                 S=S, d=d, d_hat=d_hat, alive=jnp.array(True))
     return State(x_dot, filt_dot, adapt_dot, obs_dot), rec
 
 

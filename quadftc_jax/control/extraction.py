@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from .surrogate import usum
+
 
 def extract(U, psi, tilt_clip):
     """Desired thrust and angles from the virtual force U = (U1, U2, U3) (3,) and yaw psi.
@@ -12,7 +14,7 @@ def extract(U, psi, tilt_clip):
     theta_d = clip(atan2(U1 c_psi + U2 s_psi, U3), +-clip). Returns (U_z, phi_d, theta_d).
     """
     sp, cp = jnp.sin(psi), jnp.cos(psi)
-    Uz = jnp.sqrt(jnp.sum(U * U))
+    Uz = jnp.sqrt(usum(U * U))
     lim = jnp.sin(tilt_clip)
     phi = jnp.arcsin(jnp.clip((U[0] * sp - U[1] * cp) / Uz, -lim, lim))
     theta = jnp.clip(jnp.arctan2(U[0] * cp + U[1] * sp, U[2]), -tilt_clip, tilt_clip)

@@ -1,7 +1,7 @@
 """Adaptive nonsingular fast terminal sliding-mode laws (eqs 21-28 and 31-37, corrected [D1, D7]).
 
-All functions act on the three channels of a subsystem at once; ``g`` (the gains) are the (3,)
-slices of ``NFTSMGains`` for that subsystem.
+``sliding_terms`` works on any number of channels (the simulator evaluates all six at once: fewer,
+wider kernels); the laws take its (3,) slices and the (3,) gains of their subsystem.
 """
 
 from __future__ import annotations
@@ -51,30 +51,41 @@ def reaching_term(S, g: ChannelGains, sign_fn):
     return -(g.q * S + g.p * sign_fn(S, g.eps))
 
 
-def position_law(tr, e_dot, a_d, mu, mu_d, mu_dd, m_hat, sigma_hat, d_hat, grav, g: ChannelGains, sign_fn):
+def sliding_terms(x, x_dot, g, sign_fn):
+    """(S, nonsingular term, |x-dot|^{beta-1}, reaching term) for x = eta (position) or e (attitude).
+
+    ``g`` has fields alpha, beta, k1, k2, q, p, eps of the same shape as x (ChannelGains or the full
+    (6,) NFTSMGains).
+    """
+    S = surface(x, x_dot, g)
+    return S, nonsingular_term(x, x_dot, g), apow(x_dot, g.beta - 1.0), reaching_term(S, g, sign_fn)
+
+
+def position_law(tr, terms, a_d, m_hat, sigma_hat, d_hat, grav, g: ChannelGains):
     """Position ANFTSMC (eqs 21-28, §5).
 
-    tr = (eta, h, g_, h_dot, gdot_rest) from ``ppf.transform``; e_dot, a_d (= x-ddot_d), mu*, m_hat,
-    sigma_hat, d_hat: (3,); grav: (3,) = (0, 0, g). Returns (U (3,) [N], S (3,), m_hat-dot (3,)).
+    tr = (eta, h, g_, h_dot, gdot_rest) from ``ppf.transform``; terms = ``sliding_terms(eta,
+    eta-dot)``; a_d (= x-ddot_d), m_hat, sigma_hat, d_hat: (3,); grav: (3,) = (0, 0, g).
+    Returns (U (3,) [N], m_hat-dot (3,)).
     """
-    eta, h, gg, h_dot, gdot_rest = tr
-    eta_dot = h * gg
-    S = surface(eta, eta_dot, g)
+    _, h, gg, h_dot, gdot_rest = tr
+    S, nonsingular, rate_pow, reach = terms
     # solves S-dot = -beta k2 |eta-dot|^{beta-1} h (q S + p sg S) for e-ddot [D1, D1c]
-    tau = (a_d - d_hat - gdot_rest - (h_dot / h) * gg + nonsingular_term(eta, eta_dot, g) / h
-           + reaching_term(S, g, sign_fn))
+    tau = a_d - d_hat - gdot_rest - (h_dot / h) * gg + nonsingular / h + reach
     tau_p = tau + grav
     U = m_hat * tau_p / sigma_hat
-    m_hat_dot = -g.delta * h * tau_p * S * g.beta * g.k2 * apow(eta_dot, g.beta - 1.0)
-    return U, S, m_hat_dot
+    m_hat_dot = -g.delta * h * tau_p * S * g.beta * g.k2 * rate_pow
+    return U, m_hat_dot
 
 
-def attitude_law(e, e_dot, acc_ref, omega, J_hat, T_hat, sigma_hat, d_hat, k_drag, g: ChannelGains,
-                 sign_fn):
-    """Attitude ANFTSMC (eqs 31-37, §7). All arguments (3,). Returns (U_R, S, J_hat-dot, T_hat-dot)."""
-    S = surface(e, e_dot, g)
+def attitude_law(terms, acc_ref, omega, J_hat, T_hat, sigma_hat, d_hat, k_drag, g: ChannelGains):
+    """Attitude ANFTSMC (eqs 31-37, §7). terms = ``sliding_terms(e, e-dot)``; the rest (3,).
+
+    Returns (U_R [N m], J_hat-dot, T_hat-dot), each (3,).
+    """
+    S, nonsingular, rate_pow, reach = terms
     w = gyro(omega)
-    tau = -T_hat * w + acc_ref - d_hat + nonsingular_term(e, e_dot, g) + reaching_term(S, g, sign_fn)
+    tau = -T_hat * w + acc_ref - d_hat + nonsingular + reach
     U_R = (J_hat * tau + k_drag * omega * omega) / sigma_hat
-    gain = S * g.beta * g.k2 * apow(e_dot, g.beta - 1.0)
-    return U_R, S, -g.delta * tau * gain, w * gain
+    gain = S * g.beta * g.k2 * rate_pow
+    return U_R, -g.delta * tau * gain, w * gain

@@ -29,3 +29,13 @@ def spow(x, a):
 def apow(x, a):
     """|x|^a (a > 0), 0 at x = 0."""
     return jnp.abs(x) ** a
+
+
+def usum(x, axis=0):
+    """Sum over a short axis written as adds of slices: XLA:CPU fuses these, while a reduction
+    starts a new kernel (measured: fewer kernels per RK4 stage, faster single runs)."""
+    x = jnp.moveaxis(x, axis, 0)
+    out = x[0]
+    for i in range(1, x.shape[0]):
+        out = out + x[i]
+    return out

@@ -9,6 +9,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from ..model.dynamics import gyro, inertia_ratios
+from ..control.surrogate import usum
 from ..params import ObserverParams
 
 N_NEURONS = 5
@@ -23,17 +24,17 @@ def observer_init(X2, dtype):
 def basis(X2, op: ObserverParams):
     """Phi_j = exp(-|X2 - c_j 1|^2 / (2 b^2)), shape (5,)."""
     diff = X2[None, :] - op.centers[:, None]
-    return jnp.exp(-jnp.sum(diff * diff, axis=1) / (2.0 * op.width**2))
+    return jnp.exp(-usum(diff * diff, axis=1) / (2.0 * op.width**2))
 
 
 def estimates(obs, X2, op: ObserverParams):
     """(sigma-hat (6,) unclipped, D-hat (6,), Phi (5,), X2-tilde (6,)) from the observer state."""
     X2h, W, eps = obs[0], obs[1:1 + N_NEURONS], obs[-1]
     phi = basis(X2, op)
-    sigma_hat = phi @ W + eps
+    sigma_hat = usum(phi[:, None] * W) + eps
     err = X2h - X2
     Pe = op.P * err
-    D_hat = -op.D_bar * Pe / (jnp.sqrt(jnp.sum(Pe * Pe)) + op.eps_D)
+    D_hat = -op.D_bar * Pe / (jnp.sqrt(usum(Pe * Pe)) + op.eps_D)
     return sigma_hat, D_hat, phi, err
 
 
@@ -52,7 +53,7 @@ def observer_rhs(obs, X2, U6, m, J, k_drag, g, op: ObserverParams):
     X2h_dot = F + a * sigma_hat + D_hat - op.L * err
     Pa_err = op.P * a * err
     W_dot = -op.k1 * phi[:, None] * Pa_err[None, :] - op.k4 * (W - Wa)
-    freeze = (jnp.sqrt(jnp.sum(W * W)) >= op.W_bar) & (jnp.sum(W * W_dot) > 0)
+    freeze = (usum(usum(W * W)) >= op.W_bar**2) & (usum(usum(W * W_dot)) > 0)
     W_dot = jnp.where(freeze, 0.0, W_dot)
     Wa_dot = op.k2 * (W - Wa)
     eps_dot = -op.k3 * Pa_err

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from quadftc_jax.control.extraction import extract
-from quadftc_jax.control.nftsm import attitude_law, position_law, split_gains, surface
+from quadftc_jax.control.nftsm import attitude_law, position_law, sliding_terms, split_gains, surface
 from quadftc_jax.control.ppf import funnel, transform
 from quadftc_jax.control.surrogate import SIGN_FUNCTIONS, apow
 from quadftc_jax.model.dynamics import inertia_ratios, plant_rhs, thrust_axis
@@ -48,7 +48,9 @@ def test_position_sdot_obeys_reaching_law(sign):
         P, V = p_d + jnp.array([0.1, -0.05, 0.08]), v_d + jnp.array([-0.2, 0.1, 0.05])
         e, ed = P - p_d, V - v_d
         tr = transform(ppf, e, ed, *funnel(ppf, t))
-        U, S, _ = position_law(tr, ed, a_d, *funnel(ppf, t), jnp.full(3, m), sigma, jnp.zeros(3), grav, gp, sgn)
+        terms = sliding_terms(tr[0], tr[1] * tr[2], gp, sgn)
+        S = terms[0]
+        U, _ = position_law(tr, terms, a_d, jnp.full(3, m), sigma, jnp.zeros(3), grav, gp)
         acc = sigma * U / m - grav  # decoupled plant, exact estimates, d = 0
         _, S_dot = jax.jvp(S_of, (t, P, V), (1.0, V, acc))
         eta_dot = tr[1] * tr[2]
@@ -72,8 +74,9 @@ def test_attitude_sdot_obeys_reaching_law():
 
         t = 0.4
         Th, Om = ref(t) + jnp.array([0.05, -0.03, 0.02]), rate(t) + jnp.array([0.3, -0.1, 0.2])
-        U_R, S, _, _ = attitude_law(Th - ref(t), Om - rate(t), accel(t), Om, J, inertia_ratios(J), sigma,
-                                    jnp.zeros(3), veh.k_drag, ga, sgn)
+        terms = sliding_terms(Th - ref(t), Om - rate(t), ga, sgn)
+        S = terms[0]
+        U_R, _, _ = attitude_law(terms, accel(t), Om, J, inertia_ratios(J), sigma, jnp.zeros(3), veh.k_drag, ga)
         x = jnp.concatenate([jnp.zeros(6), Th, Om])
         Om_dot = plant_rhs(x, jnp.zeros(3), U_R, 4.0, J, 0.0, jnp.zeros(3), jnp.concatenate([jnp.ones(3), sigma]),
                            jnp.zeros(6), veh)[9:12]
