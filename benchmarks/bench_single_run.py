@@ -16,7 +16,6 @@ import statistics
 import time
 
 import jax
-import jax.numpy as jnp
 import jaxlib
 
 from quadftc_jax import Params, SimConfig, scenarios

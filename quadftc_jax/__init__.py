@@ -10,17 +10,40 @@ Public API::
     xdot = qf.plant_derivative(x, u, m, J, sigma, d, qf.Vehicle.paper())
 """
 
-from . import scenarios
-from .metrics import Metrics, compute as compute_metrics, run_metrics, to_jsonable
+from . import pytree, scenarios
+from .metrics import Metrics, run_metrics, to_jsonable
+from .metrics import compute as compute_metrics
 from .model import faults, payload
 from .model.dynamics import plant_derivative
 from .model.faults import Fault
 from .model.payload import Load
 from .model.reference import Reference
-from .params import ASMCGains, NFTSMGains, ObserverParams, Params, PPF, SimConfig, Vehicle
+from .params import PPF, ASMCGains, NFTSMGains, ObserverParams, Params, SimConfig, Vehicle
 from .scenarios import Scenario
 from .sim import Record, State, rollout, simulate
 
-__all__ = ["ASMCGains", "Fault", "Load", "Metrics", "NFTSMGains", "ObserverParams", "PPF", "Params", "Record",
-           "Reference", "Scenario", "SimConfig", "State", "Vehicle", "compute_metrics", "faults", "payload",
-           "plant_derivative", "rollout", "run_metrics", "scenarios", "simulate", "to_jsonable"]
+__all__ = [
+           "PPF",
+           "ASMCGains",
+           "Fault",
+           "Load",
+           "Metrics",
+           "NFTSMGains",
+           "ObserverParams",
+           "Params",
+           "Record",
+           "Reference",
+           "Scenario",
+           "SimConfig",
+           "State",
+           "Vehicle",
+           "compute_metrics",
+           "faults",
+           "payload",
+           "plant_derivative",
+           "rollout",
+           "run_metrics",
+           "scenarios",
+           "simulate",
+           "to_jsonable",
+]

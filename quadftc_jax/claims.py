@@ -37,8 +37,8 @@ def evaluate(m: dict, recs: dict) -> list[dict]:
     rows = []
 
     def row(cid, where, claim, measured, verdict, criterion):
-        rows.append(dict(id=cid, section=where, claim=claim, measured=measured, verdict=verdict,
-                         criterion=criterion))
+        rows.append({"id": cid, "section": where, "claim": claim, "measured": measured, "verdict": verdict,
+                         "criterion": criterion})
 
     fch = [i for i in range(6) if np.isfinite(a.event_t[1 + i])]
     err = np.array([a.fault_est_err[i] for i in fch])

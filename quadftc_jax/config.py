@@ -43,7 +43,7 @@ def _load(table: dict) -> Load:
     fam = table.get("family", "exp")
     if fam not in FAMILIES:
         raise ConfigError(f"load.family = {fam!r}; expected one of {sorted(FAMILIES)}")
-    vals = dict(rho0=2.0, t0=5.0, rate=0.4, rho_end=0.0)
+    vals = {"rho0": 2.0, "t0": 5.0, "rate": 0.4, "rho_end": 0.0}
     vals.update({k: float(v) for k, v in table.items() if k != "family"})
     return Load(family=FAMILIES[fam], **vals)
 

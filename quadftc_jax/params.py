@@ -31,7 +31,7 @@ class Vehicle:
     g: Any  # () gravity [m/s^2]
 
     @staticmethod
-    def paper() -> "Vehicle":
+    def paper() -> Vehicle:
         return Vehicle(m0=2.0, J0=_a(0.04, 0.04, 0.08), J_rho=_a(0.05, 0.05, 0.02),
                        k_drag=_a(6e-3, 6e-3, 6e-3), g=9.8)
 
@@ -47,7 +47,7 @@ class PPF:
     kappa_u: Any  # (3,) upper bound factor: e < kappa_u mu
 
     @staticmethod
-    def paper() -> "PPF":
+    def paper() -> PPF:
         one = np.ones(3)
         return PPF(mu0=0.71 * one, mu_inf=0.18 * one, lam=0.75 * one, kappa_l=one.copy(), kappa_u=one.copy())
 
@@ -69,7 +69,7 @@ class NFTSMGains:
     J_min: Any  # () lower projection bound of J-hat [kg m^2]
 
     @staticmethod
-    def paper() -> "NFTSMGains":
+    def paper() -> NFTSMGains:
         o = np.ones(6)
         return NFTSMGains(alpha=2.0 * o, beta=1.67 * o, k1=0.1 * o, k2=1.0 * o, q=1.7 * o, p=0.8 * o,
                           delta=_a(0.3, 0.3, 0.5, 0.6, 0.6, 0.7), c=_a(1.2, 1.2, 1.0),
@@ -87,7 +87,7 @@ class ASMCGains:
     eps: Any  # (6,) tanh boundary layer (m/s for position, rad/s for attitude)
 
     @staticmethod
-    def paper() -> "ASMCGains":
+    def paper() -> ASMCGains:
         o = np.ones(6)
         return ASMCGains(c=_a(1.5, 1.5, 1.5, 4.0, 4.0, 4.0), lam=1.7 * o, gamma=2.0 * o, k0=0.8 * o,
                          eps=_a(0.1, 0.1, 0.1, 0.01, 0.01, 0.01))
@@ -112,7 +112,7 @@ class ObserverParams:
     sigma_clip: Any  # (2,) sigma-hat is clipped to this interval before the controller uses it
 
     @staticmethod
-    def paper() -> "ObserverParams":
+    def paper() -> ObserverParams:
         return ObserverParams(centers=_a(-1.0, -0.5, 0.0, 0.5, 1.0), width=2.0, L=20.0,
                               P=_a(30.0, 30.0, 0.3, 3.0, 3.0, 3.0), k1=1.0, k2=5.0, k3=0.5, k4=3.0,
                               W_bar=32.4, gamma=4.35, D_bar=math.sqrt(6.0) * 0.1, eps_D=1.0,
@@ -130,7 +130,7 @@ class Params:
     observer: ObserverParams
 
     @staticmethod
-    def paper() -> "Params":
+    def paper() -> Params:
         return Params(Vehicle.paper(), PPF.paper(), NFTSMGains.paper(), ASMCGains.paper(),
                       ObserverParams.paper())
 
@@ -163,7 +163,7 @@ class SimConfig:
 
     @property
     def n_steps(self) -> int:
-        return int(round(self.horizon / self.dt))
+        return round(self.horizon / self.dt)
 
     @property
     def n_records(self) -> int:
@@ -174,7 +174,7 @@ class SimConfig:
         return jnp.float64 if self.dtype == "float64" else jnp.float32
 
 
-MAX_DT = 5e-3  # RK4 with the tanh boundary layer was checked stable up to here (tests/test_sim.py)
+MAX_DT = 5e-3  # largest dt accepted: the paper run at 5 ms matches 1 ms (tests/test_sim.py, dt test)
 
 
 def validate_config(cfg: SimConfig) -> None:
@@ -208,7 +208,7 @@ def _check(cond, msg):
 def validate_params(p: Params) -> None:
     """Raise ValueError naming the parameter if a physical or stability constraint is violated."""
     v, f, n, a, o = p.vehicle, p.ppf, p.nftsm, p.asmc, p.observer
-    arr = lambda x: np.asarray(x, dtype=np.float64)  # noqa: E731
+    arr = lambda x: np.asarray(x, dtype=np.float64)
     for name, x in (("vehicle.m0", v.m0), ("vehicle.J0", v.J0), ("vehicle.g", v.g)):
         _check(arr(x) > 0, f"{name} = {arr(x)} must be > 0")
     _check(arr(v.J_rho) >= 0, "vehicle.J_rho must be >= 0")

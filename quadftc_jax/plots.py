@@ -3,16 +3,16 @@
 from __future__ import annotations
 
 import os
-from typing import Mapping
+from collections.abc import Mapping
 
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from .model.faults import CHANNELS  # noqa: E402
-from .params import PPF  # noqa: E402
+from .model.faults import CHANNELS
+from .params import PPF
 
 COLORS = {"anftsmc": "tab:blue", "asmc": "tab:red"}
 NAMES = {"anftsmc": "ANFTSMC (proposed)", "asmc": "ASMC (baseline)"}
@@ -26,7 +26,7 @@ def _save(fig, path):
 
 
 def _style(label):
-    return dict(color=COLORS.get(label), label=NAMES.get(label, label), lw=1.0)
+    return {"color": COLORS.get(label), "label": NAMES.get(label, label), "lw": 1.0}
 
 
 def mass(runs: Mapping, path):
@@ -111,7 +111,7 @@ def inputs(runs: Mapping, path):
 def paper_figures(runs: Mapping, ppf: PPF, out_dir) -> list[str]:
     """Write Figures 4-10 of the paper into out_dir; returns the paths."""
     os.makedirs(out_dir, exist_ok=True)
-    j = lambda n: os.path.join(out_dir, n)  # noqa: E731
+    j = lambda n: os.path.join(out_dir, n)
     paths = [mass(runs, j("fig4_mass.png")), faults(runs, j("fig5_faults.png"))]
     paths += [position_error(runs, ppf, k, j(f"fig{6 + k}_{'xyz'[k]}_error.png")) for k in range(3)]
     paths += [attitude_error(runs, j("fig9_attitude_error.png")), inputs(runs, j("fig10_inputs.png"))]
@@ -122,7 +122,7 @@ def single_run(label: str, rec, ppf: PPF, out_dir) -> list[str]:
     """Position errors with PPF bounds, attitude errors, inputs and faults of one run."""
     os.makedirs(out_dir, exist_ok=True)
     runs = {label: rec}
-    j = lambda n: os.path.join(out_dir, n)  # noqa: E731
+    j = lambda n: os.path.join(out_dir, n)
     fig, axes = plt.subplots(3, 1, figsize=(6, 6), sharex=True)
     for k, ax in enumerate(axes):
         mu = rec.mu[:, k]

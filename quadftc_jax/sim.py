@@ -6,7 +6,7 @@ over scenarios, keys or params); ``simulate`` validates inputs, handles the dtyp
 
 from __future__ import annotations
 
-from typing import NamedTuple, Optional
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -36,7 +36,7 @@ class State(NamedTuple):
     plant: jnp.ndarray  # (12,) P [m], V [m/s], Theta [rad], Omega [rad/s]
     filt: jnp.ndarray  # (4,) phi_c, theta_c [rad], their rates [rad/s]
     adapt: jnp.ndarray  # ANFTSMC (9,): m-hat (3,) [kg], J-hat (3,), T-hat (3,); ASMC (6,): k-hat
-    obs: Optional[jnp.ndarray]  # (12, 6) RBFNN observer state, None without an observer
+    obs: jnp.ndarray | None  # (12, 6) RBFNN observer state, None without an observer
 
 
 class Record(NamedTuple):
@@ -179,7 +179,7 @@ def initial_state(params: Params, scen: Scenario, cfg: SimConfig) -> State:
 
 def rk4_step(f, state, t, dt):
     """Classical RK4 on a pytree state; f(state, t) -> (state_dot, aux). Returns (new, aux at stage 1)."""
-    axpy = lambda s, k, h: jax.tree_util.tree_map(lambda a, b: a + h * b, s, k)  # noqa: E731
+    axpy = lambda s, k, h: jax.tree_util.tree_map(lambda a, b: a + h * b, s, k)
     k1, aux = f(state, t)
     k2, _ = f(axpy(state, k1, 0.5 * dt), t + 0.5 * dt)
     k3, _ = f(axpy(state, k2, 0.5 * dt), t + 0.5 * dt)
@@ -204,7 +204,7 @@ def rollout(params: Params, scen: Scenario, key, cfg: SimConfig):
         state, alive = carry
         t = i.astype(dtype) * dt
         d = disturbance(key, i, scen.noise, dtype)
-        f = lambda s, tt: derivative(s, tt, d, params, scen, nom, cfg)  # noqa: E731
+        f = lambda s, tt: derivative(s, tt, d, params, scen, nom, cfg)
         new, rec = rk4_step(f, state, t, dt)
         leaves = jax.tree_util.tree_leaves(new)
         ok = jnp.all(jnp.stack([jnp.all(jnp.isfinite(a)) for a in leaves])) & jnp.all(

@@ -27,7 +27,7 @@ def test_simulate_writes_trajectory_metrics_and_plots(tmp_path):
 
 
 def test_paper_toml_is_the_paper_scenario():
-    scen, params, cfg, seed = load_toml("sweeps/paper.toml")
+    scen, _params, cfg, seed = load_toml("sweeps/paper.toml")
     ref = scenarios.paper()
     for name in ("kind", "t0", "severity", "amp", "omega", "phase"):
         np.testing.assert_allclose(getattr(scen.fault, name), getattr(ref.fault, name))

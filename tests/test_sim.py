@@ -33,8 +33,8 @@ def test_rk4_error_falls_16x_when_dt_halves():
 
         def solve(dt, T=2.0):
             s = (jnp.zeros(12).at[5].set(0.5), observer_init(jnp.zeros(6).at[2].set(0.5), jnp.float64))
-            body = lambda c, i: (rk4_step(f, c, i * dt, dt)[0], None)  # noqa: E731
-            return jnp.concatenate([a.ravel() for a in jax.lax.scan(body, s, jnp.arange(int(round(T / dt))))[0]])
+            body = lambda c, i: (rk4_step(f, c, i * dt, dt)[0], None)
+            return jnp.concatenate([a.ravel() for a in jax.lax.scan(body, s, jnp.arange(round(T / dt)))[0]])
 
         ref = solve(1.25e-3)
         e = [float(jnp.max(jnp.abs(solve(dt) - ref))) for dt in (2e-2, 1e-2, 5e-3)]
@@ -134,3 +134,13 @@ def test_tilt_clip_bounds_desired_angles():
     s = replace(scenarios.nofault(), p0=np.array([-0.6, 1.2, 0.0]))
     r = simulate(s, config=replace(SHORT, log_every=1))
     assert np.all(np.abs(r.att_des) <= math.radians(60) + 1e-6)
+
+
+def test_largest_accepted_dt_matches_1ms():
+    s = scenarios.paper()
+    out = []
+    for dt in (1e-3, 5e-3):
+        cfg = SimConfig(horizon=4.0, dt=dt, log_every=1)
+        out.append(metrics.run_metrics(simulate(s, config=cfg), s, Params.paper().ppf, cfg))
+    np.testing.assert_allclose(out[0].settle_pos, out[1].settle_pos, atol=0.01)
+    np.testing.assert_allclose(out[0].ppf_ratio, out[1].ppf_ratio, rtol=2e-3)

@@ -29,7 +29,7 @@ class ChannelGains(NamedTuple):
 
 def split_gains(n):
     """(position, attitude) ChannelGains from NFTSMGains."""
-    pick = lambda sl: ChannelGains(n.alpha[sl], n.beta[sl], n.k1[sl], n.k2[sl], n.q[sl], n.p[sl],  # noqa: E731
+    pick = lambda sl: ChannelGains(n.alpha[sl], n.beta[sl], n.k1[sl], n.k2[sl], n.q[sl], n.p[sl],
                                    n.delta[sl], n.eps[sl])
     return pick(slice(0, 3)), pick(slice(3, 6))
 

@@ -11,7 +11,8 @@ fault per channel; ``kind`` is data, so different fault types share one vmapped 
 from __future__ import annotations
 
 import math
-from typing import Any, Iterable
+from collections.abc import Iterable
+from typing import Any
 
 import jax.numpy as jnp
 import numpy as np

@@ -21,7 +21,7 @@ class Reference:
     psi: Any  # () psi_d [rad]
 
     @staticmethod
-    def paper() -> "Reference":
+    def paper() -> Reference:
         return Reference(radius=0.8, omega=0.2 * math.pi, climb=0.2, z0=0.0, psi=math.pi / 3)
 
 

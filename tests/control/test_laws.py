@@ -65,7 +65,7 @@ def test_attitude_sdot_obeys_reaching_law():
         _, ga = split_gains(cast_floats(NFTSMGains.paper(), jnp.float64))
         sgn = SIGN_FUNCTIONS["tanh"]
         J, sigma = jnp.array([0.14, 0.13, 0.12]), jnp.array([0.6, 0.9, 0.8])
-        ref = lambda t: jnp.array([0.1 * jnp.sin(2 * t), 0.2 * jnp.cos(t), math.pi / 3])  # noqa: E731
+        ref = lambda t: jnp.array([0.1 * jnp.sin(2 * t), 0.2 * jnp.cos(t), math.pi / 3])
         rate = jax.jacfwd(ref)
         accel = jax.jacfwd(rate)
 

@@ -31,7 +31,7 @@ def test_time_derivatives_eta_h_g():
     """eta-dot = h g, h-dot and g-dot = e-ddot + gdot_rest along a path e(t) inside the funnel."""
     with x64():
         ppf = _asym()
-        path = lambda t: jnp.array([0.1 * jnp.sin(3 * t), -0.05 + 0.02 * t, 0.2 * jnp.cos(t)])  # noqa: E731
+        path = lambda t: jnp.array([0.1 * jnp.sin(3 * t), -0.05 + 0.02 * t, 0.2 * jnp.cos(t)])
 
         def parts(t):
             e = path(t)
@@ -39,12 +39,12 @@ def test_time_derivatives_eta_h_g():
             return transform(ppf, e, ed, *funnel(ppf, t))
 
         t = 0.7
-        eta, h, g, h_dot, gdot_rest = parts(t)
+        _eta, h, g, h_dot, gdot_rest = parts(t)
         d = jax.jacfwd(parts)(t)
         edd = jax.jacfwd(jax.jacfwd(path))(t)
         np.testing.assert_allclose(d[0], h * g, rtol=1e-10)
         np.testing.assert_allclose(d[1], h_dot, rtol=1e-10)
         np.testing.assert_allclose(d[2], edd + gdot_rest, rtol=1e-10)
-        mu, mu_d, mu_dd = funnel(ppf, t)
+        _mu, mu_d, mu_dd = funnel(ppf, t)
         np.testing.assert_allclose(jax.jacfwd(lambda s: funnel(ppf, s)[0])(t), mu_d, rtol=1e-12)
         np.testing.assert_allclose(jax.jacfwd(lambda s: funnel(ppf, s)[1])(t), mu_dd, rtol=1e-12)

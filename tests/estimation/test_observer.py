@@ -32,7 +32,7 @@ def _run(sigma_true, T=10.0, dt=1e-3):
     def step(s, i):
         t = i * dt
         k1 = rhs(s, t)
-        add = lambda a, k, h: jax.tree_util.tree_map(lambda u, v: u + h * v, a, k)  # noqa: E731
+        add = lambda a, k, h: jax.tree_util.tree_map(lambda u, v: u + h * v, a, k)
         k2 = rhs(add(s, k1, dt / 2), t + dt / 2)
         k3 = rhs(add(s, k2, dt / 2), t + dt / 2)
         k4 = rhs(add(s, k3, dt), t + dt)

@@ -21,7 +21,7 @@ def test_free_fall_matches_g(vehicle):
         m, J = 3.0, jnp.array([0.1, 0.1, 0.1])
         v0 = jnp.array([0.3, -0.2, 1.5])
         x = jnp.zeros(12).at[3:6].set(v0)
-        f = lambda s, t: plant_derivative(s, jnp.zeros(4), m, J, jnp.full(6, 0.5), jnp.zeros(6), vehicle)  # noqa: E731
+        f = lambda s, t: plant_derivative(s, jnp.zeros(4), m, J, jnp.full(6, 0.5), jnp.zeros(6), vehicle)
         dt, n = 1e-3, 1000
         for i in range(n):
             x = rk4(f, x, i * dt, dt)

@@ -35,7 +35,7 @@ def test_paper_faults_eq41():
         from quadftc_jax.scenarios import paper
 
         f = cast_floats(paper().fault, jnp.float64)
-        s = lambda t: np.asarray(F.sigma_at(f, t))  # noqa: E731
+        s = lambda t: np.asarray(F.sigma_at(f, t))
         np.testing.assert_allclose(s(2.99), np.ones(6))
         np.testing.assert_allclose(s(3.0)[1], 0.3 + 0.1 * math.cos(0.4 * math.pi * 3.0))  # 0.219
         np.testing.assert_allclose(s(3.0)[1], 0.219, atol=1e-3)
@@ -59,7 +59,7 @@ def test_reference_derivatives_are_analytic():
     with x64():
         ref = cast_floats(Reference.paper(), jnp.float64)
         t = 1.3
-        p, v, a = reference_at(ref, t)
+        _p, v, a = reference_at(ref, t)
         np.testing.assert_allclose(jax.jacfwd(lambda s: reference_at(ref, s)[0])(t), v, atol=1e-12)
         np.testing.assert_allclose(jax.jacfwd(lambda s: reference_at(ref, s)[1])(t), a, atol=1e-12)
         np.testing.assert_allclose(reference_at(ref, 0.0)[1], [0.16 * math.pi, 0.0, 0.2], atol=1e-12)
