@@ -104,7 +104,8 @@ def derivative(state: State, t, d, params: Params, scen: Scenario, nominal: Nomi
     if cfg.controller == "anftsmc":
         m_hat, J_hat, T_hat = state.adapt[0:3], state.adapt[3:6], state.adapt[6:9]
         if state.obs is not None:
-            sig_raw, d_hat, _, _ = estimates(state.obs, X2, op)
+            est = estimates(state.obs, X2, op)
+            sig_raw, d_hat = est[0], est[1]
             sigma_hat = jnp.clip(sig_raw, op.sigma_clip[0], op.sigma_clip[1])
         else:
             sigma_hat, d_hat = jnp.ones(6, dtype), jnp.zeros(6, dtype)
@@ -147,7 +148,7 @@ def derivative(state: State, t, d, params: Params, scen: Scenario, nominal: Nomi
     if state.obs is not None:
         m_o, J_o = (m, J) if cfg.observer_model == "true" else (m_hat[2], J_hat)
         obs_dot = observer_rhs(state.obs, X2, jnp.concatenate([force, U_R]), m_o, J_o, veh.k_drag,
-                               veh.g, op)
+                               veh.g, op, est)
     else:
         obs_dot = None
     rec = Record(t=t, pos=P, vel=V, att=Th, omega=Om, e_pos=e, e_att=ea, att_ref=att_ref,

@@ -38,13 +38,14 @@ def estimates(obs, X2, op: ObserverParams):
     return sigma_hat, D_hat, phi, err
 
 
-def observer_rhs(obs, X2, U6, m, J, k_drag, g, op: ObserverParams):
+def observer_rhs(obs, X2, U6, m, J, k_drag, g, op: ObserverParams, est=None):
     """d/dt of the observer state (12, 6).
 
     U6 = (applied U1..U3, U_R) (6,); m, J: the model mass and inertia the observer trusts (true or
-    adaptive, §8). a = B U6, B = diag(1/m, 1/m, 1/m, 1/J).
+    adaptive, §8). a = B U6, B = diag(1/m, 1/m, 1/m, 1/J). ``est``: ``estimates(obs, X2, op)`` if
+    the caller has it already.
     """
-    sigma_hat, D_hat, phi, err = estimates(obs, X2, op)
+    sigma_hat, D_hat, phi, err = estimates(obs, X2, op) if est is None else est
     X2h, W, Wa = obs[0], obs[1:1 + N_NEURONS], obs[1 + N_NEURONS:1 + 2 * N_NEURONS]
     a = U6 / jnp.concatenate([jnp.broadcast_to(m, (3,)), J])
     Om = X2h[3:]
