@@ -41,6 +41,7 @@ __all__ = [
            "faults",
            "payload",
            "plant_derivative",
+    "pytree",
            "rollout",
            "run_metrics",
            "scenarios",

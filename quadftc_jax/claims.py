@@ -134,8 +134,9 @@ def write(rows: list[dict], out_dir) -> tuple[str, str]:
     lines = ["# Section 5 claims vs this run", "",
              "Verdict rule for 'about X s': reproduced if measured <= 1.5 X, partly if <= 3 X.", "",
              "| id | sec. | paper claims | measured here | verdict | criterion |", "|---|---|---|---|---|---|"]
-    lines += [f"| {r['id']} | {r['section']} | {r['claim']} | {r['measured']} | **{r['verdict']}** | "
-              f"{r['criterion']} |" for r in rows]
+    cell = lambda x: str(x).replace("|", "\\|")
+    lines += [f"| {r['id']} | {r['section']} | {cell(r['claim'])} | {cell(r['measured'])} | **{r['verdict']}** | "
+              f"{cell(r['criterion'])} |" for r in rows]
     counts = {v: sum(r["verdict"] == v for r in rows) for v in (REPRODUCED, PARTLY, NOT, UNTESTED)}
     lines += ["", "Totals: " + ", ".join(f"{k}: {n}" for k, n in counts.items()), ""]
     with open(pm, "w") as f:
