@@ -57,6 +57,9 @@ def test_position_sdot_obeys_reaching_law(sign):
         law = -gp.beta * gp.k2 * apow(eta_dot, gp.beta - 1) * tr[1] * (gp.q * S + gp.p * sgn(S, gp.eps))
         np.testing.assert_allclose(S, S_of(t, P, V), rtol=1e-12)
         np.testing.assert_allclose(S_dot, law, rtol=1e-8, atol=1e-10)
+        eps = 1e-6  # central finite difference along the same tangent
+        fd = (S_of(t + eps, P + eps * V, V + eps * acc) - S_of(t - eps, P - eps * V, V - eps * acc)) / (2 * eps)
+        np.testing.assert_allclose(fd, law, rtol=1e-5, atol=1e-7)
 
 
 def test_attitude_sdot_obeys_reaching_law():
@@ -84,3 +87,6 @@ def test_attitude_sdot_obeys_reaching_law():
         ed = Om - rate(t)
         law = -ga.beta * ga.k2 * apow(ed, ga.beta - 1) * (ga.q * S + ga.p * sgn(S, ga.eps))
         np.testing.assert_allclose(S_dot, law, rtol=1e-8, atol=1e-10)
+        eps = 1e-6
+        fd = (S_of(t + eps, Th + eps * Om, Om + eps * Om_dot) - S_of(t - eps, Th - eps * Om, Om - eps * Om_dot)) / (2 * eps)
+        np.testing.assert_allclose(fd, law, rtol=1e-5, atol=1e-7)
