@@ -32,8 +32,8 @@ def apow(x, a):
 
 
 def usum(x, axis=0):
-    """Sum over a short axis written as adds of slices: XLA:CPU fuses these, while a reduction
-    starts a new kernel (measured: fewer kernels per RK4 stage, faster single runs)."""
+    """Sum over a short axis written as adds of slices, which XLA:CPU fuses into the surrounding
+    elementwise kernel (a reduction starts a new one; measured gain on a single run: about 1%)."""
     x = jnp.moveaxis(x, axis, 0)
     out = x[0]
     for i in range(1, x.shape[0]):
