@@ -8,7 +8,7 @@ import numpy as np
 
 from .model import faults as F
 from .model.faults import Fault
-from .model.payload import Load, constant_load, paper_load
+from .model.payload import Load, paper_load
 from .model.reference import Reference
 from .pytree import pytree_dataclass, replace
 
@@ -53,11 +53,6 @@ def track() -> Scenario:
 def nofault() -> Scenario:
     """Eq 40 load, no actuator fault."""
     return _base(F.no_fault())
-
-
-def hover_test() -> Scenario:
-    """Constant load, no fault, no noise (for checks)."""
-    return _base(F.no_fault(), load=constant_load(2.0), noise=0.0)
 
 
 SCENARIOS = {"paper": paper, "fdi": fdi, "track": track, "nofault": nofault}

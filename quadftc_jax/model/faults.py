@@ -11,7 +11,6 @@ fault per channel; ``kind`` is data, so different fault types share one vmapped 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
 from typing import Any
 
 import jax.numpy as jnp
@@ -83,9 +82,3 @@ def sigma_at(f: Fault, t, t_tol=0.0):
     sine = base + f.amp * jnp.sin(f.omega * t + f.phase)
     val = jnp.where(f.kind == STEP, base, jnp.where(f.kind == SINE, sine, jnp.where(f.kind == RAMP, ramp, 1.0)))
     return jnp.where(on & (f.kind != NONE), val, 1.0)
-
-
-def onsets(f: Fault) -> Iterable[tuple[int, float]]:
-    """(channel, onset) of every active fault (host-side, for metrics and plots)."""
-    kinds, t0 = np.asarray(f.kind), np.asarray(f.t0)
-    return [(i, float(t0[i])) for i in range(6) if kinds[i] != NONE]
