@@ -11,7 +11,7 @@ import os
 
 import numpy as np
 
-from .metrics import EVENT_LABELS, Metrics
+from .metrics import EVENT_LABELS
 
 REPRODUCED, PARTLY, NOT, UNTESTED = "reproduced", "partly", "not reproduced", "not evaluated"
 
@@ -26,7 +26,7 @@ def _f(x, nd=3):
     return "n/a" if x is None or not np.isfinite(x) else f"{float(x):.{nd}g}"
 
 
-def _ev(m: Metrics, label):
+def _ev(label):
     return EVENT_LABELS.index(label)
 
 
@@ -62,7 +62,7 @@ def evaluate(m: dict, recs: dict) -> list[dict]:
         f"position errors within 0.05 m after {_f(a.settle_pos[0])}, {_f(a.settle_pos[1])}, "
         f"{_f(a.settle_pos[2])} s (x, y, z)", _about(s_pos, 1.7), "slowest axis vs 1.7 s (rule above)")
 
-    k = _ev(a, "load")
+    k = _ev("load")
     rec_t, peak = a.event_recovery_pos[k], float(np.max(a.event_peak_pos[k]))
     row("load_pos_1p5s", "5.2", "The position loop handles the load change in about 1.2 s; errors converge in 1.5 s.",
         f"after the load change (t = {_f(a.event_t[k])} s) peak |e| = {_f(peak)} m, back within 0.05 m "
@@ -79,7 +79,7 @@ def evaluate(m: dict, recs: dict) -> list[dict]:
         f"peak |e_phi|, |e_theta| after the load change = {_f(pk_att)} rad; back within 0.02 rad for good "
         f"after {_f(rec_att)} s", v, "reproduced: peak < 0.1 rad and recovery <= 1.5 s; partly: peak only")
 
-    fev = [_ev(a, f"fault_{c}") for c in ("y", "phi", "theta") if np.isfinite(a.event_t[_ev(a, f"fault_{c}")])]
+    fev = [_ev(f"fault_{c}") for c in ("y", "phi", "theta") if np.isfinite(a.event_t[_ev(f"fault_{c}")])]
     pk = max(float(np.max(a.event_peak_att[e][:2])) for e in fev) if fev else np.nan
     rc = max(float(np.nan_to_num(a.event_recovery_att[e], nan=np.inf)) for e in fev) if fev else np.nan
     v = REPRODUCED if pk < 0.2 and rc <= 1.8 else PARTLY if pk < 0.2 else NOT

@@ -70,11 +70,9 @@ def cmd_reproduce(args) -> int:
 
 def cmd_simulate(args) -> int:
     if args.config:
-        scen, params, cfg, seed = load_toml(args.config)
+        scen, params, cfg, seed = load_toml(args.config, args.scenario)
     else:
         scen, params, cfg, seed = get(args.scenario), Params.paper(), SimConfig(), 0
-    if args.scenario and args.config:
-        scen = get(args.scenario)
     over = {k: v for k, v in (("controller", args.controller), ("horizon", args.horizon), ("dt", args.dt),
                               ("log_every", args.log_every), ("sign", args.sign), ("plant", args.plant),
                               ("observer_model", args.observer_model)) if v is not None}

@@ -113,11 +113,14 @@ def from_dict(d: dict[str, Any]):
     return scen, params, cfg, seed
 
 
-def load_toml(path: str):
-    """Parse and check a run config file."""
+def load_toml(path: str, scenario: str | None = None):
+    """Parse and check a run config file; ``scenario`` replaces its base scenario (the file's
+    load, fault, noise and initial-state overrides still apply on top)."""
     try:
         with open(path, "rb") as f:
             d = tomllib.load(f)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{path}: not valid TOML: {e}") from e
+    if scenario is not None:
+        d["scenario"] = scenario
     return from_dict(d)

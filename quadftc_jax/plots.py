@@ -82,7 +82,8 @@ def attitude_error(runs: Mapping, path):
         for lab, r in runs.items():
             ax.plot(r.t, r.e_att[:, k], **_style(lab))
         ax.set(ylabel=f"e_{('phi', 'theta', 'psi')[k]} [rad]")
-        ax.set_ylim(-0.2, 0.2) if k < 2 else None
+        if k < 2:
+            ax.set_ylim(-0.2, 0.2)
     axes[0].legend(fontsize=8)
     axes[0].set_title("Attitude tracking errors (Fig. 9)")
     axes[-1].set_xlabel("t [s]")

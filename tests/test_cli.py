@@ -5,7 +5,7 @@ import pytest
 
 from quadftc_jax import scenarios
 from quadftc_jax.cli import main
-from quadftc_jax.config import ConfigError, from_dict, load_toml
+from quadftc_jax.config import from_dict, load_toml
 
 NPZ = ("t", "e_pos", "att", "Uz", "sigma", "sigma_hat", "m", "m_hat")
 
@@ -57,4 +57,10 @@ def test_cli_reports_errors_without_traceback(tmp_path, capsys):
     broken = tmp_path / "broken.toml"
     broken.write_text("scenario = \n")
     assert main(["simulate", str(broken)]) == 2
-    assert isinstance(ConfigError("x"), ValueError)
+
+
+def test_scenario_flag_replaces_base_but_keeps_file_overrides(tmp_path):
+    f = tmp_path / "c.toml"
+    f.write_text('scenario = "paper"\nnoise = 0.0\n[sim]\nhorizon = 2.0\n')
+    scen, _, cfg, _ = load_toml(str(f), scenario="nofault")
+    assert np.all(np.asarray(scen.fault.kind) == 0) and np.all(scen.noise == 0.0) and cfg.horizon == 2.0

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from .surrogate import usum
+from ..numerics import usum
 
 
 def extract(U, psi, tilt_clip):

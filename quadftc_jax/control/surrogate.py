@@ -30,12 +30,3 @@ def apow(x, a):
     """|x|^a (a > 0), 0 at x = 0."""
     return jnp.abs(x) ** a
 
-
-def usum(x, axis=0):
-    """Sum over a short axis written as adds of slices, which XLA:CPU fuses into the surrounding
-    elementwise kernel (a reduction starts a new one; measured gain on a single run: about 1%)."""
-    x = jnp.moveaxis(x, axis, 0)
-    out = x[0]
-    for i in range(1, x.shape[0]):
-        out = out + x[i]
-    return out

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from ..control.surrogate import usum
 from ..model.dynamics import gyro, inertia_ratios
+from ..numerics import usum
 from ..params import ObserverParams
 
 N_NEURONS = 5
