@@ -18,7 +18,7 @@ from .control.nftsm import attitude_law, position_law, sliding_terms, split_gain
 from .control.ppf import funnel, transform
 from .control.surrogate import SIGN_FUNCTIONS
 from .estimation.rbf_observer import estimates, observer_init, observer_rhs
-from .model.disturbance import disturbance
+from .model.disturbance import disturbance, noise_seed
 from .model.dynamics import inertia_ratios, mass_inertia, plant_rhs, thrust_axis
 from .model.faults import sigma_at
 from .model.payload import load_at
@@ -74,27 +74,47 @@ class Nominal(NamedTuple):
     J: jnp.ndarray  # (3,)
 
 
+class Exo(NamedTuple):
+    """Time-only signals at one instant (vmapped over the three RK4 stage times of a step)."""
+
+    t: jnp.ndarray  # () [s]
+    m: jnp.ndarray  # () true mass [kg]
+    J: jnp.ndarray  # (3,) true inertia [kg m^2]
+    m_dot: jnp.ndarray  # () [kg/s]
+    J_dot: jnp.ndarray  # (3,)
+    sigma: jnp.ndarray  # (6,) true effectiveness
+    ref: tuple  # (p_d, v_d, a_d), each (3,)
+    mu: tuple  # (mu, mu-dot, mu-ddot), each (3,)
+
+
+def exogenous(params: Params, scen: Scenario, t, t_tol) -> Exo:
+    """Payload, faults, reference and funnel at time t (events take effect from t0 - t_tol)."""
+    m, J, m_dot, J_dot = mass_inertia(params.vehicle, *load_at(scen.load, t, t_tol))
+    return Exo(t, m, J, m_dot, J_dot, sigma_at(scen.fault, t, t_tol), reference_at(scen.reference, t),
+               funnel(params.ppf, t))
+
+
 def _project(x, x_dot, lo, hi):
     """Zero the rate where it would push x out of [lo, hi]."""
     out = ((x <= lo) & (x_dot < 0)) | ((x >= hi) & (x_dot > 0))
     return jnp.where(out, 0.0, x_dot)
 
 
-def derivative(state: State, t, d, params: Params, scen: Scenario, nominal: Nominal, cfg: SimConfig):
-    """Closed-loop state derivative at time t with disturbance d (6,). Returns (State, Record)."""
-    dt_tol = 0.25 * cfg.dt
+def derivative(state: State, exo: Exo, d, params: Params, scen: Scenario, nominal: Nominal, cfg: SimConfig):
+    """Closed-loop state derivative at the instant of ``exo`` with disturbance d (6,).
+
+    Returns (State, Record)."""
     veh, ppf, op = params.vehicle, params.ppf, params.observer
     sign_fn = SIGN_FUNCTIONS[cfg.sign]
     x = state.plant
     P, V, Th, Om = x[0:3], x[3:6], x[6:9], x[9:12]
     X2 = jnp.concatenate([V, Om])
     dtype = x.dtype
-    m, J, m_dot, J_dot = mass_inertia(veh, *load_at(scen.load, t, dt_tol))
-    sigma = sigma_at(scen.fault, t, dt_tol)
-    p_d, v_d, a_d = reference_at(scen.reference, t)
+    t, m, J, m_dot, J_dot, sigma = exo.t, exo.m, exo.J, exo.m_dot, exo.J_dot, exo.sigma
+    p_d, v_d, a_d = exo.ref
     e, e_dot = P - p_d, V - v_d
     grav = jnp.zeros(3, dtype).at[2].set(veh.g)
-    mu, mu_d, mu_dd = funnel(ppf, t)
+    mu, mu_d, mu_dd = exo.mu
     psi_ext = Th[2] if cfg.yaw_source == "measured" else scen.reference.psi
     zero = jnp.zeros((), dtype)
     att_ref = jnp.stack([state.filt[0], state.filt[1], scen.reference.psi + zero])
@@ -174,17 +194,19 @@ def initial_state(params: Params, scen: Scenario, cfg: SimConfig) -> State:
     else:
         adapt, obs = params.asmc.k0, None
     s = State(x0, jnp.zeros(4, dtype), adapt.astype(dtype), obs)
-    _, rec = derivative(s, jnp.zeros((), dtype), jnp.zeros(6, dtype), params, scen, nom, cfg)
+    exo = exogenous(params, scen, jnp.zeros((), dtype), 0.25 * cfg.dt)
+    _, rec = derivative(s, exo, jnp.zeros(6, dtype), params, scen, nom, cfg)
     return s._replace(filt=jnp.concatenate([rec.att_des, jnp.zeros(2, dtype)]))
 
 
-def rk4_step(f, state, t, dt):
-    """Classical RK4 on a pytree state; f(state, t) -> (state_dot, aux). Returns (new, aux at stage 1)."""
+def rk4_step(f, state, dt, at_start, at_mid, at_end):
+    """Classical RK4 on a pytree state; f(state, arg) -> (state_dot, aux), where arg describes the
+    stage's instant (the time, or precomputed time signals). Returns (new, aux at stage 1)."""
     axpy = lambda s, k, h: jax.tree_util.tree_map(lambda a, b: a + h * b, s, k)
-    k1, aux = f(state, t)
-    k2, _ = f(axpy(state, k1, 0.5 * dt), t + 0.5 * dt)
-    k3, _ = f(axpy(state, k2, 0.5 * dt), t + 0.5 * dt)
-    k4, _ = f(axpy(state, k3, dt), t + dt)
+    k1, aux = f(state, at_start)
+    k2, _ = f(axpy(state, k1, 0.5 * dt), at_mid)
+    k3, _ = f(axpy(state, k2, 0.5 * dt), at_mid)
+    k4, _ = f(axpy(state, k3, dt), at_end)
     new = jax.tree_util.tree_map(lambda s, a, b, c, e: s + (dt / 6.0) * (a + 2.0 * b + 2.0 * c + e),
                                  state, k1, k2, k3, k4)
     return new, aux
@@ -200,13 +222,17 @@ def rollout(params: Params, scen: Scenario, key, cfg: SimConfig):
     nom = nominal_of(params, scen)
     dt = jnp.asarray(cfg.dt, dtype)
     k = cfg.log_every
+    seed = noise_seed(key)
+    stage_frac = jnp.array([0.0, 0.5, 1.0], dtype)
+    exo_at = jax.vmap(lambda tt: exogenous(params, scen, tt, 0.25 * cfg.dt))
 
     def step(carry, i):
         state, alive = carry
-        t = i.astype(dtype) * dt
-        d = disturbance(key, i, scen.noise, dtype)
-        f = lambda s, tt: derivative(s, tt, d, params, scen, nom, cfg)
-        new, rec = rk4_step(f, state, t, dt)
+        exo = exo_at(i.astype(dtype) * dt + stage_frac * dt)  # the 3 stage instants at once
+        pick = lambda j: jax.tree_util.tree_map(lambda a: a[j], exo)
+        d = disturbance(seed, i, scen.noise, dtype)
+        f = lambda s, e: derivative(s, e, d, params, scen, nom, cfg)
+        new, rec = rk4_step(f, state, dt, pick(0), pick(1), pick(2))
         leaves = jax.tree_util.tree_leaves(new)
         ok = jnp.all(jnp.stack([jnp.all(jnp.isfinite(a)) for a in leaves])) & jnp.all(
             jnp.abs(new.plant) < DIVERGED)

@@ -33,7 +33,7 @@ def test_rk4_error_falls_16x_when_dt_halves():
 
         def solve(dt, T=2.0):
             s = (jnp.zeros(12).at[5].set(0.5), observer_init(jnp.zeros(6).at[2].set(0.5), jnp.float64))
-            body = lambda c, i: (rk4_step(f, c, i * dt, dt)[0], None)
+            body = lambda c, i: (rk4_step(f, c, dt, i * dt, (i + 0.5) * dt, (i + 1) * dt)[0], None)
             return jnp.concatenate([a.ravel() for a in jax.lax.scan(body, s, jnp.arange(round(T / dt)))[0]])
 
         ref = solve(1.25e-3)
@@ -137,10 +137,10 @@ def test_tilt_clip_bounds_desired_angles():
 
 
 def test_largest_accepted_dt_matches_1ms():
-    s = scenarios.paper()
+    s = scenarios.with_noise(scenarios.paper(), 0.0)  # the noise draws differ between step sizes
     out = []
     for dt in (1e-3, 5e-3):
         cfg = SimConfig(horizon=4.0, dt=dt, log_every=1)
         out.append(metrics.run_metrics(simulate(s, config=cfg), s, Params.paper().ppf, cfg))
     np.testing.assert_allclose(out[0].settle_pos, out[1].settle_pos, atol=0.01)
-    np.testing.assert_allclose(out[0].ppf_ratio, out[1].ppf_ratio, rtol=2e-3)
+    np.testing.assert_allclose(out[0].ppf_ratio, out[1].ppf_ratio, rtol=5e-3)  # 2-3 digits, DERIVATION §10

@@ -1,11 +1,33 @@
-"""Bounded uniform disturbance d in [-amp, amp]^6, drawn per step from a PRNG key and held over it."""
+"""Bounded uniform disturbance d in [-amp, amp)^6, one draw per step, held over the step.
+
+The per-run seed comes from the PRNG key (``noise_seed``, threefry, once per run). The per-step draw
+is a counter hash (two rounds of MurmurHash3's fmix32 over (step, channel)), so d depends only on
+(key, step): runs are identical whatever the chunking or logging. A threefry ``fold_in`` per step
+cost about 10% of a single run's time; the hash is one fused kernel.
+"""
 
 from __future__ import annotations
 
 import jax
+import jax.numpy as jnp
 
 
-def disturbance(key, step, amp, dtype):
-    """d for step index ``step`` (int), shape (6,). Depends only on (key, step): chunking-invariant."""
-    u = jax.random.uniform(jax.random.fold_in(key, step), (6,), dtype=dtype, minval=-1.0, maxval=1.0)
-    return amp * u
+def noise_seed(key):
+    """Two uint32 words drawn from ``key``, shape (2,)."""
+    return jax.random.bits(key, (2,), jnp.uint32)
+
+
+def _fmix32(h):
+    h = h ^ (h >> 16)
+    h = h * jnp.uint32(0x85EBCA6B)
+    h = h ^ (h >> 13)
+    h = h * jnp.uint32(0xC2B2AE35)
+    return h ^ (h >> 16)
+
+
+def disturbance(seed, step, amp, dtype):
+    """d for step index ``step`` (int, < 7e8), shape (6,): amp * U[-1, 1) per channel."""
+    ctr = jnp.asarray(step).astype(jnp.uint32) * jnp.uint32(6) + jnp.arange(6, dtype=jnp.uint32)
+    h = _fmix32(_fmix32(ctr ^ seed[0]) + seed[1])
+    u = (h >> 8).astype(dtype) * (2.0**-24)
+    return amp * (2.0 * u - 1.0)
