@@ -1,11 +1,14 @@
 """Single-run throughput: compile time and RK4 steps/s of one 25 s paper run (batch 1).
 
-    python benchmarks/bench_single_run.py [--out benchmarks/out/single_run.json] [--repeats 5]
+    python benchmarks/bench_single_run.py [--out benchmarks/out/single_run.json] [--repeats 5] [--all-cores]
 
 Writes one record per (controller, dtype) with compile and run times (median and spread over
-repeats, block_until_ready before the clock stops) and the jax/jaxlib versions and CPU.
+repeats, block_until_ready before the clock stops) and the jax/jaxlib versions and CPU. A single
+run is a one-core job: by default the process is pinned to one core before JAX starts (it measured
+about 5% faster than leaving the scheduler to move XLA's threads); ``--all-cores`` leaves it free.
 """
 
+# ruff: noqa: I001  (jax must be imported after the process is pinned)
 from __future__ import annotations
 
 import argparse
@@ -13,7 +16,17 @@ import json
 import os
 import platform
 import statistics
+import sys
 import time
+
+
+
+def _pin_before_jax() -> None:
+    if "--all-cores" not in sys.argv and hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+
+
+_pin_before_jax()
 
 import jax
 import jaxlib
@@ -60,9 +73,12 @@ def main() -> None:
     ap.add_argument("--out", default="benchmarks/out/single_run.json")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--log-every", type=int, default=10)
+    ap.add_argument("--all-cores", action="store_true", help="do not pin the process to one core")
     args = ap.parse_args()
     meta = {"jax": jax.__version__, "jaxlib": jaxlib.__version__, "device": str(jax.devices()[0].device_kind),
-            "cpu": cpu_model(), "cores": os.cpu_count(), "python": platform.python_version()}
+            "cpu": cpu_model(), "cores": os.cpu_count(),
+            "cores_used": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
+            "python": platform.python_version()}
     records = []
     for c in ("anftsmc", "asmc"):
         for dt in ("float32", "float64"):

@@ -144,3 +144,25 @@ def test_largest_accepted_dt_matches_1ms():
         out.append(metrics.run_metrics(simulate(s, config=cfg), s, Params.paper().ppf, cfg))
     np.testing.assert_allclose(out[0].settle_pos, out[1].settle_pos, atol=0.01)
     np.testing.assert_allclose(out[0].ppf_ratio, out[1].ppf_ratio, rtol=5e-3)  # 2-3 digits, DERIVATION §10
+
+
+def test_rollout_vmaps_over_mixed_load_families_and_fault_kinds():
+    """Family and kind are data: one vmapped batch mixes them, each run equal to its solo run."""
+    from quadftc_jax.model import faults as F
+    from quadftc_jax.model import payload as L
+    from quadftc_jax.sim import rollout
+
+    base = scenarios.paper()
+    runs = [replace(base, load=L.step_drop(2.0, 0.3, 1.0), fault=F.with_step(F.no_fault(), 2, 0.3, 0.2)),
+            replace(base, load=L.linear_spray(2.0, 0.1, 1.0), fault=F.with_ramp(F.no_fault(), 4, 0.4, 0.1, 0.5)),
+            replace(base, fault=F.eq41())]
+    cfg = SimConfig(horizon=0.5, log_every=10)
+    p = cast_floats(Params.paper(), jnp.float32)
+    batch = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *[cast_floats(s, jnp.float32) for s in runs])
+    recs, _ = jax.jit(jax.vmap(rollout, in_axes=(None, 0, None, None)), static_argnums=3)(
+        p, batch, jax.random.key(0), cfg)
+    for i, s in enumerate(runs):
+        solo = simulate(s, config=cfg, key=0)
+        np.testing.assert_allclose(np.asarray(recs.pos[i]), solo.pos, atol=1e-5)
+        np.testing.assert_allclose(np.asarray(recs.sigma[i]), solo.sigma, atol=1e-6)
+    assert not np.allclose(np.asarray(recs.m[0]), np.asarray(recs.m[1]))
