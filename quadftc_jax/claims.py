@@ -26,6 +26,11 @@ def _f(x, nd=3):
     return "n/a" if x is None or not np.isfinite(x) else f"{float(x):.{nd}g}"
 
 
+def _t(x):
+    """A settling or recovery time; NaN means it did not settle within its window."""
+    return "not settled" if x is None or not np.isfinite(x) else f"{float(x):.3g}"
+
+
 def _ev(label):
     return EVENT_LABELS.index(label)
 
@@ -46,7 +51,7 @@ def evaluate(m: dict, recs: dict) -> list[dict]:
     v = REPRODUCED if np.all(err < 0.05) and np.all(tconv <= 3.0) else PARTLY if np.all(err < 0.1) else NOT
     row("observer_2s", "5.1", "The RBFNN observer accurately approximates the control effectiveness in about 2 s.",
         "; ".join(f"sigma{i + 1}: mean |err| after onset+2 s = {_f(a.fault_est_err[i])}, max = "
-                  f"{_f(a.fault_est_err_max[i])}, within 0.05 for good after {_f(a.fault_est_time[i])} s"
+                  f"{_f(a.fault_est_err_max[i])}, within 0.05 for good after {_t(a.fault_est_time[i])} s"
                   for i in fch), v,
         "reproduced: every faulted channel has mean error < 0.05 after onset + 2 s and stays within 0.05 "
         "by 3 s; partly: mean error < 0.1")
@@ -55,18 +60,18 @@ def evaluate(m: dict, recs: dict) -> list[dict]:
 
     s_att = float(np.max(a.settle_att))
     row("att_1s", "5.2", "Attitude tracking converges in about 1 s.",
-        f"attitude errors within 0.02 rad after {_f(a.settle_att[0])}, {_f(a.settle_att[1])}, "
-        f"{_f(a.settle_att[2])} s (phi, theta, psi)", _about(s_att, 1.0), "slowest axis vs 1 s (rule above)")
+        f"attitude errors within 0.02 rad after {_t(a.settle_att[0])}, {_t(a.settle_att[1])}, "
+        f"{_t(a.settle_att[2])} s (phi, theta, psi)", _about(s_att, 1.0), "slowest axis vs 1 s (rule above)")
     s_pos = float(np.max(a.settle_pos))
     row("pos_1p7s", "5.2", "Position tracking converges in about 1.7 s.",
-        f"position errors within 0.05 m after {_f(a.settle_pos[0])}, {_f(a.settle_pos[1])}, "
-        f"{_f(a.settle_pos[2])} s (x, y, z)", _about(s_pos, 1.7), "slowest axis vs 1.7 s (rule above)")
+        f"position errors within 0.05 m after {_t(a.settle_pos[0])}, {_t(a.settle_pos[1])}, "
+        f"{_t(a.settle_pos[2])} s (x, y, z)", _about(s_pos, 1.7), "slowest axis vs 1.7 s (rule above)")
 
     k = _ev("load")
     rec_t, peak = a.event_recovery_pos[k], float(np.max(a.event_peak_pos[k]))
     row("load_pos_1p5s", "5.2", "The position loop handles the load change in about 1.2 s; errors converge in 1.5 s.",
         f"after the load change (t = {_f(a.event_t[k])} s) peak |e| = {_f(peak)} m, back within 0.05 m "
-        f"after {_f(rec_t)} s", _about(rec_t, 1.5) if np.isfinite(rec_t) else NOT,
+        f"after {_t(rec_t)} s", _about(rec_t, 1.5) if np.isfinite(rec_t) else NOT,
         "recovery into the 0.05 m band vs 1.5 s (rule above)")
     ratio = float(np.max(a.ppf_ratio))
     row("ppf_kept", "5.2", "Disturbances cannot push the position errors out of the prescribed bounds.",
@@ -77,14 +82,14 @@ def evaluate(m: dict, recs: dict) -> list[dict]:
     v = REPRODUCED if pk_att < 0.1 and rec_att <= 1.5 else PARTLY if pk_att < 0.1 else NOT
     row("load_att", "5.2", "The attitude loop handles the mass change in 1 s with oscillations within 0.1 rad.",
         f"peak |e_phi|, |e_theta| after the load change = {_f(pk_att)} rad; back within 0.02 rad for good "
-        f"after {_f(rec_att)} s", v, "reproduced: peak < 0.1 rad and recovery <= 1.5 s; partly: peak only")
+        f"after {_t(rec_att)} s", v, "reproduced: peak < 0.1 rad and recovery <= 1.5 s; partly: peak only")
 
     fev = [_ev(f"fault_{c}") for c in ("y", "phi", "theta") if np.isfinite(a.event_t[_ev(f"fault_{c}")])]
     pk = max(float(np.max(a.event_peak_att[e][:2])) for e in fev) if fev else np.nan
     rc = max(float(np.nan_to_num(a.event_recovery_att[e], nan=np.inf)) for e in fev) if fev else np.nan
     v = REPRODUCED if pk < 0.2 and rc <= 1.8 else PARTLY if pk < 0.2 else NOT
     row("fault_att", "5.2", "After the faults, the curves converge within 1.2 s with amplitude within 0.2.",
-        f"worst attitude peak after a fault onset = {_f(pk)} rad; worst recovery into 0.02 rad = {_f(rc)} s",
+        f"worst attitude peak after a fault onset = {_f(pk)} rad; worst recovery into 0.02 rad = {_t(rc)} s",
         v, "reproduced: peak < 0.2 rad and recovery <= 1.8 s; partly: peak only")
 
     za, zb = float(a.event_peak_pos[k][2]), float(b.event_peak_pos[k][2])
@@ -111,7 +116,7 @@ def evaluate(m: dict, recs: dict) -> list[dict]:
         REPRODUCED if oa < ob else NOT, "ANFTSMC's worst event-window peak below ASMC's")
     sa, sb = s_pos, float(np.max(b.settle_pos))
     row("faster", "5.2", "ANFTSMC responds faster than the conventional SMC.",
-        f"position settling (slowest axis): ANFTSMC {_f(sa)} s, ASMC {_f(sb)} s",
+        f"position settling (slowest axis): ANFTSMC {_t(sa)} s, ASMC {_t(sb)} s",
         REPRODUCED if sa < sb else NOT, "ANFTSMC settles first")
     na, nb = float(np.linalg.norm(a.rms_pos)), float(np.linalg.norm(b.rms_pos))
     row("more_precise", "5.2", "ANFTSMC has better tracking and higher steady precision than ASMC.",

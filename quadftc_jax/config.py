@@ -31,11 +31,36 @@ def _check_keys(table: dict, allowed, where: str):
                           f"allowed: {sorted(allowed)}")
 
 
+def _number_like(v, default) -> bool:
+    """v has the numeric type of a numeric default (int for int, int or float for float)."""
+    if isinstance(default, bool) or not isinstance(default, (int, float)):
+        return True
+    if isinstance(v, bool):
+        return False
+    return isinstance(v, int) if isinstance(default, int) else isinstance(v, (int, float))
+
+
 def _sim_config(table: dict, controller: str | None) -> SimConfig:
     names = {f.name for f in dataclasses.fields(SimConfig)} - {"controller"}
     _check_keys(table, names, "sim.")
     cfg = SimConfig(**table)
+    for f in dataclasses.fields(SimConfig):
+        if not _number_like(getattr(cfg, f.name), f.default):
+            raise ConfigError(f"sim.{f.name} = {getattr(cfg, f.name)!r} must be "
+                              f"{'an integer' if isinstance(f.default, int) else 'a number'}")
     return replace(cfg, controller=controller) if controller else cfg
+
+
+def _num(table: dict, key: str, where: str, default=None) -> float:
+    """table[key] as a float; a missing required key or a non-number is a ConfigError."""
+    if key not in table:
+        if default is None:
+            raise ConfigError(f"{where}{key} is required")
+        return default
+    v = table[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ConfigError(f"{where}{key} = {v!r} must be a number")
+    return float(v)
 
 
 def _load(table: dict) -> Load:
@@ -43,30 +68,38 @@ def _load(table: dict) -> Load:
     fam = table.get("family", "exp")
     if fam not in FAMILIES:
         raise ConfigError(f"load.family = {fam!r}; expected one of {sorted(FAMILIES)}")
-    vals = {"rho0": 2.0, "t0": 5.0, "rate": 0.4, "rho_end": 0.0}
-    vals.update({k: float(v) for k, v in table.items() if k != "family"})
+    vals = {k: _num(table, k, "load.", d) for k, d in (("rho0", 2.0), ("t0", 5.0), ("rate", 0.4), ("rho_end", 0.0))}
     return Load(family=FAMILIES[fam], **vals)
 
 
+_FAULT_KEYS = {"step": ("severity", "t0"), "sine": ("severity", "t0", "amp", "omega"),
+               "ramp": ("severity", "t0", "duration")}
+
+
 def _faults(items: list) -> F.Fault:
-    f = F.no_fault()
+    if not isinstance(items, list):
+        raise ConfigError("fault must be an array of tables ([[fault]])")
+    f, seen = F.no_fault(), set()
     for n, it in enumerate(items):
         where = f"fault[{n}]."
         _check_keys(it, {"channel", "kind", "severity", "t0", "amp", "omega", "phase", "duration"}, where)
         ch = it.get("channel")
         if ch not in F.CHANNELS:
             raise ConfigError(f"{where}channel = {ch!r}; expected one of {F.CHANNELS}")
-        i = F.CHANNELS.index(ch)
+        if ch in seen:
+            raise ConfigError(f"{where}channel = {ch!r} has a fault already (one fault per channel)")
+        seen.add(ch)
         kind = it.get("kind", "step")
-        if kind == "step":
-            f = F.with_step(f, i, float(it["severity"]), float(it["t0"]))
-        elif kind == "sine":
-            f = F.with_sine(f, i, float(it["severity"]), float(it.get("amp", 0.0)), float(it.get("omega", 0.0)),
-                            float(it.get("phase", 0.0)), float(it["t0"]))
-        elif kind == "ramp":
-            f = F.with_ramp(f, i, float(it["severity"]), float(it["t0"]), float(it.get("duration", 1.0)))
-        else:
+        if kind not in _FAULT_KEYS:
             raise ConfigError(f"{where}kind = {kind!r}; expected step, sine or ramp")
+        v = {k: _num(it, k, where) for k in _FAULT_KEYS[kind]}
+        i = F.CHANNELS.index(ch)
+        if kind == "step":
+            f = F.with_step(f, i, v["severity"], v["t0"])
+        elif kind == "sine":
+            f = F.with_sine(f, i, v["severity"], v["amp"], v["omega"], _num(it, "phase", where, 0.0), v["t0"])
+        else:
+            f = F.with_ramp(f, i, v["severity"], v["t0"], v["duration"])
     return f
 
 
@@ -76,7 +109,10 @@ def _override(obj, table: dict, where: str):
     new = {}
     for k, v in table.items():
         old = np.asarray(getattr(obj, k), dtype=np.float64)
-        arr = np.asarray(v, dtype=np.float64)
+        try:
+            arr = np.asarray(v, dtype=np.float64)
+        except (TypeError, ValueError) as e:
+            raise ConfigError(f"{where}{k} = {v!r} must be a number or a list of numbers") from e
         if arr.shape not in ((), old.shape):
             raise ConfigError(f"{where}{k} has shape {arr.shape}; expected {old.shape} or a scalar")
         new[k] = np.broadcast_to(arr, old.shape).copy() if old.shape else float(arr)
@@ -101,10 +137,13 @@ def from_dict(d: dict[str, Any]):
     if "fault" in d:
         scen = replace(scen, fault=_faults(d["fault"]))
     if "noise" in d:
-        scen = replace(scen, noise=np.full(6, float(d["noise"])))
+        scen = replace(scen, noise=np.full(6, _num(d, "noise", "")))
     for k in ("p0", "v0"):
         if k in d:
-            scen = replace(scen, **{k: np.asarray(d[k], dtype=np.float64).reshape(3)})
+            try:
+                scen = replace(scen, **{k: np.asarray(d[k], dtype=np.float64).reshape(3)})
+            except (TypeError, ValueError) as e:
+                raise ConfigError(f"{k} = {d[k]!r} must be 3 numbers") from e
     cfg = _sim_config(d.get("sim", {}), d.get("controller"))
     params = gains_from_table(Params.paper(), d.get("gains", {}))
     seed = d.get("seed", 0)

@@ -32,19 +32,21 @@ CRASH_REASONS = ("none", "nonfinite", "tilt", "ppf")
 
 
 class Metrics(NamedTuple):
-    settle_pos: jnp.ndarray  # (3,) time after which |e_pos_i| < POS_TOL until the first event [s]
+    settle_pos: jnp.ndarray  # (3,) time after which |e_pos_i| < POS_TOL until the first event [s] (NaN: never)
     settle_att: jnp.ndarray  # (3,) same for |e_att_i| < ATT_TOL [s]
     rms_pos: jnp.ndarray  # (3,) RMS position error for t >= RMS_FROM [m]
     rms_att: jnp.ndarray  # (3,) RMS attitude error for t >= RMS_FROM [rad]
     event_t: jnp.ndarray  # (7,) event times: load, then faults on channels 1..6 (NaN if absent) [s]
     event_peak_pos: jnp.ndarray  # (7, 3) peak |e_pos| in each event window [m]
     event_peak_att: jnp.ndarray  # (7, 3) peak |e_att| in each event window [rad]
-    event_recovery_pos: jnp.ndarray  # (7,) time from the event until max_i |e_pos_i| < POS_TOL for good [s]
+    event_recovery_pos: jnp.ndarray  # (7,) time from the event until max_i |e_pos_i| < POS_TOL for the rest
+    #                                  of its window [s] (NaN: not within the window)
     event_recovery_att: jnp.ndarray  # (7,) same for attitude with ATT_TOL [s]
     ppf_ratio: jnp.ndarray  # (3,) max |e|/(kappa mu) per axis (>= 1: violated)
     fault_est_err: jnp.ndarray  # (6,) mean |sigma-hat - sigma| over t >= onset + 2 s (NaN: no fault)
     fault_est_err_max: jnp.ndarray  # (6,) max of the same
     fault_est_time: jnp.ndarray  # (6,) time from onset until |sigma-hat - sigma| < SIGMA_TOL for good [s]
+    #                              (NaN: still outside at the end)
     effort_thrust: jnp.ndarray  # () integral of Uz^2 [N^2 s]
     effort_torque: jnp.ndarray  # () integral of |U_R|^2 [N^2 m^2 s]
     max_U_R: jnp.ndarray  # (3,) max |U_R| [N m]
@@ -53,7 +55,7 @@ class Metrics(NamedTuple):
     chatter_torque: jnp.ndarray  # () total variation of U_R (sum over axes) over the log [N m]
     crash: jnp.ndarray  # () bool
     crash_reason: jnp.ndarray  # () int index into CRASH_REASONS
-    crash_time: jnp.ndarray  # () first time the reason occurred (NaN if none) [s]
+    crash_time: jnp.ndarray  # () time of the earliest failure (NaN if none) [s]
 
 
 def event_times(scen: Scenario, horizon: float):
@@ -67,9 +69,12 @@ def event_times(scen: Scenario, horizon: float):
 
 
 def _last_exceed(t, bad, mask, t0, dt_log):
-    """Time after t0 from which `bad` is False within mask (0 if never bad)."""
+    """Time after t0 from which `bad` stays False within the window `mask`: 0 if never bad, NaN if
+    still bad at the window's last sample (not settled) or if the window is empty."""
     last = jnp.max(jnp.where(mask & bad, t, -jnp.inf))
-    return jnp.where(jnp.isfinite(last), last + dt_log - t0, 0.0)
+    end = jnp.max(jnp.where(mask, t, -jnp.inf))
+    settled = jnp.where(jnp.isfinite(last), last + dt_log - t0, 0.0)
+    return jnp.where(jnp.isfinite(end) & (last < end), settled, jnp.nan)
 
 
 def compute(rec: Record, scen: Scenario, ppf: PPF, horizon: float, has_estimator: bool = True) -> Metrics:
@@ -84,9 +89,10 @@ def compute(rec: Record, scen: Scenario, ppf: PPF, horizon: float, has_estimator
     settle_pos = jax.vmap(lambda b: _last_exceed(t, b, pre, 0.0, dt_log), 1)(abs_pos > POS_TOL)
     settle_att = jax.vmap(lambda b: _last_exceed(t, b, pre, 0.0, dt_log), 1)(abs_att > ATT_TOL)
     late = (t >= RMS_FROM)[:, None]
-    n_late = jnp.maximum(jnp.sum(late), 1)
-    rms_pos = jnp.sqrt(jnp.sum(jnp.where(late, rec.e_pos**2, 0.0), 0) / n_late)
-    rms_att = jnp.sqrt(jnp.sum(jnp.where(late, rec.e_att**2, 0.0), 0) / n_late)
+    n_late = jnp.sum(late)
+    rms = lambda x: jnp.where(n_late > 0, jnp.sqrt(jnp.sum(jnp.where(late, x**2, 0.0), 0) / jnp.maximum(n_late, 1)),
+                              jnp.nan)
+    rms_pos, rms_att = rms(rec.e_pos), rms(rec.e_att)
 
     ev_fill = jnp.where(jnp.isnan(ev), jnp.inf, ev)
 
@@ -119,8 +125,7 @@ def compute(rec: Record, scen: Scenario, ppf: PPF, horizon: float, has_estimator
     fe_mean = jnp.where(n_after > 0, jnp.sum(jnp.where(after, err, 0.0), 0) / jnp.maximum(n_after, 1), nan)
     fe_max = jnp.where(n_after > 0, jnp.max(jnp.where(after, err, 0.0), 0), nan)
     since = t[:, None] >= t_f[None, :]
-    last_bad = jnp.max(jnp.where(since & (err > SIGMA_TOL), t[:, None], -jnp.inf), 0)
-    fe_time = jnp.where(jnp.isfinite(last_bad), last_bad + dt_log - t_f, 0.0)
+    fe_time = jax.vmap(lambda b, m, t0: _last_exceed(t, b, m, t0, dt_log), (1, 1, 0))(err > SIGMA_TOL, since, t_f)
     no_est = jnp.isnan(t_f) | (not has_estimator)
     fe_mean, fe_max, fe_time = (jnp.where(no_est, nan, v) for v in (fe_mean, fe_max, fe_time))
 
@@ -130,8 +135,9 @@ def compute(rec: Record, scen: Scenario, ppf: PPF, horizon: float, has_estimator
     U_R = jnp.where(live, rec.U_R, 0.0)
     effort_thrust = jnp.sum(Uz**2) * dt_log
     effort_torque = jnp.sum(U_R**2) * dt_log
-    chatter_thrust = jnp.sum(jnp.abs(jnp.diff(Uz)))
-    chatter_torque = jnp.sum(jnp.abs(jnp.diff(U_R, axis=0)))
+    both = alive[1:] & alive[:-1]  # no spurious jump at the sample where a run died
+    chatter_thrust = jnp.sum(jnp.where(both, jnp.abs(jnp.diff(Uz)), 0.0))
+    chatter_torque = jnp.sum(jnp.where(both[:, None], jnp.abs(jnp.diff(U_R, axis=0)), 0.0))
 
     tilt_bad = jnp.max(jnp.abs(rec.att[:, :2]), 1) > TILT_LIMIT
     ppf_bad = jnp.max(r, 1) >= 1.0
@@ -140,10 +146,10 @@ def compute(rec: Record, scen: Scenario, ppf: PPF, horizon: float, has_estimator
     def first(b):
         return jnp.min(jnp.where(b, t, jnp.inf))
 
-    t_dead, t_tilt, t_ppf = first(dead), first(tilt_bad), first(ppf_bad)
-    reason = jnp.where(jnp.isfinite(t_dead), 1, jnp.where(jnp.isfinite(t_tilt), 2,
-                                                           jnp.where(jnp.isfinite(t_ppf), 3, 0)))
-    t_crash = jnp.stack([jnp.inf, t_dead, t_tilt, t_ppf])[reason]
+    times = jnp.stack([first(dead), first(tilt_bad), first(ppf_bad)])
+    # the earliest failure is the reason (ties: nonfinite, then tilt, then ppf)
+    reason = jnp.where(jnp.isfinite(jnp.min(times)), 1 + jnp.argmin(times), 0)
+    t_crash = jnp.min(times)
     return Metrics(settle_pos=settle_pos, settle_att=settle_att, rms_pos=rms_pos, rms_att=rms_att,
                    event_t=ev, event_peak_pos=pk_p, event_peak_att=pk_a, event_recovery_pos=rec_p,
                    event_recovery_att=rec_a, ppf_ratio=ppf_ratio, fault_est_err=fe_mean,

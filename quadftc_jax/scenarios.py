@@ -74,31 +74,33 @@ def with_zero_initial_velocity(s: Scenario) -> Scenario:
     return replace(s, v0=np.zeros(3))
 
 
+def _require(ok, msg):
+    if not bool(np.all(ok)):  # written as "must hold", so NaN fails too
+        raise ValueError(msg)
+
+
 def validate_scenario(s: Scenario) -> None:
-    """Raise ValueError naming the field if the scenario is not physical."""
+    """Raise ValueError naming the field if the scenario is not physical (NaN is refused)."""
     L, f = s.load, s.fault
-    if int(np.asarray(L.family)) not in (0, 1, 2):
-        raise ValueError(f"load.family = {L.family}; expected 0 (exp), 1 (step) or 2 (linear)")
-    for name in ("rho0", "rho_end", "rate"):
-        if not float(np.asarray(getattr(L, name))) >= 0:
-            raise ValueError(f"load.{name} = {getattr(L, name)} must be >= 0")
-    kinds = np.asarray(f.kind)
-    if np.any((kinds < 0) | (kinds > 3)):
-        raise ValueError(f"fault.kind = {kinds}; expected 0..3 (none, step, sine, ramp)")
+    fam = np.asarray(L.family, dtype=float)
+    _require(np.isin(fam, (0, 1, 2)), f"load.family = {L.family}; expected 0 (exp), 1 (step) or 2 (linear)")
+    for name in ("rho0", "rho_end", "rate", "t0"):
+        x = np.asarray(getattr(L, name), dtype=float)
+        _require(np.isfinite(x) & (x >= 0), f"load.{name} = {x} must be finite and >= 0")
+    kinds = np.asarray(f.kind, dtype=float)
+    _require(np.isin(kinds, (0, 1, 2, 3)), f"fault.kind = {kinds}; expected 0..3 (none, step, sine, ramp)")
+    for name in ("t0", "severity", "amp", "omega", "phase", "duration"):
+        x = np.asarray(getattr(f, name), dtype=float)
+        _require(np.isfinite(x), f"fault.{name} = {x} must be finite")
     sev = np.asarray(f.severity, dtype=float)
-    if np.any((sev < 0) | (sev > 1)):
-        raise ValueError(f"fault.severity = {sev} must be in [0, 1]")
+    _require((sev >= 0) & (sev <= 1), f"fault.severity = {sev} must be in [0, 1]")
     active = kinds != 0
-    if np.any(np.asarray(f.t0)[active] < 0):
-        raise ValueError("fault.t0 must be >= 0")
-    if np.any(np.asarray(f.duration)[kinds == 3] <= 0):
-        raise ValueError("fault.duration must be > 0 for a ramp")
+    _require(np.asarray(f.t0, dtype=float)[active] >= 0, "fault.t0 must be >= 0")
+    _require(np.asarray(f.duration, dtype=float)[kinds == 3] > 0, "fault.duration must be > 0 for a ramp")
     worst = 1.0 - sev - np.abs(np.asarray(f.amp, dtype=float)) * (kinds == 2)
     if np.any(worst[active] < 0):
         raise ValueError(f"fault profile goes below zero effectiveness on channel(s) "
                          f"{[F.CHANNELS[i] for i in np.nonzero(active & (worst < 0))[0]]}")
-    if np.any(np.asarray(s.noise, dtype=float) < 0):
-        raise ValueError("noise must be >= 0")
     for name in ("p0", "v0", "noise"):
-        if not np.all(np.isfinite(np.asarray(getattr(s, name), dtype=float))):
-            raise ValueError(f"scenario.{name} must be finite")
+        _require(np.isfinite(np.asarray(getattr(s, name), dtype=float)), f"scenario.{name} must be finite")
+    _require(np.asarray(s.noise, dtype=float) >= 0, "noise must be >= 0")

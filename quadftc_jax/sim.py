@@ -153,7 +153,8 @@ def derivative(state: State, exo: Exo, d, params: Params, scen: Scenario, nomina
 
     if cfg.controller == "anftsmc":
         U_R, J_hat_dot, T_hat_dot = attitude_law(tuple(v[3:] for v in terms), acc_ref, Om, J_hat, T_hat,
-                                                 sigma_hat[3:], d_hat[3:], veh.k_drag, g_att)
+                                                 sigma_hat[3:], d_hat[3:], veh.k_drag, g_att,
+                                                 params.nftsm.c)
         S = terms[0]
         J_hat_dot = _project(J_hat, J_hat_dot, params.nftsm.J_min, jnp.inf)
         adapt_dot = jnp.concatenate([m_hat_dot, J_hat_dot, T_hat_dot])
@@ -255,6 +256,28 @@ def rollout(params: Params, scen: Scenario, key, cfg: SimConfig):
 _rollout_jit = jax.jit(rollout)
 
 
+def validate_start(params: Params, scen: Scenario, cfg: SimConfig) -> None:
+    """Refuse starts the laws cannot handle: e(0) outside the PPF funnel (ANFTSMC, DERIVATION §4),
+    or a take-off mass / inertia outside the projection bounds of m-hat and J-hat (§11.3)."""
+    if cfg.controller != "anftsmc":
+        return
+    f, n = params.ppf, params.nftsm
+    with jax.enable_x64(True):
+        p_d = np.asarray(reference_at(cast_floats(scen.reference, jnp.float64), 0.0)[0])
+        nom = nominal_of(cast_floats(params, jnp.float64), cast_floats(scen, jnp.float64))
+    e0 = np.asarray(scen.p0, dtype=float) - p_d
+    lo, hi = -np.asarray(f.kappa_l) * np.asarray(f.mu0), np.asarray(f.kappa_u) * np.asarray(f.mu0)
+    if not np.all((e0 > lo) & (e0 < hi)):
+        raise ValueError(f"scenario.p0: initial error {np.round(e0, 4)} m is outside the PPF funnel "
+                         f"({np.round(lo, 4)}, {np.round(hi, 4)}); the transform of eq 20 is undefined there")
+    mb = np.asarray(n.m_bounds, dtype=float)
+    m0 = float(nom.m)
+    if not mb[0] <= m0 <= mb[1]:
+        raise ValueError(f"take-off mass {m0:.3f} kg (vehicle.m0 + load.rho0) is outside nftsm.m_bounds {mb}")
+    if not np.all(np.asarray(nom.J) >= float(np.asarray(n.J_min))):
+        raise ValueError(f"take-off inertia {np.asarray(nom.J)} is below nftsm.J_min = {n.J_min}")
+
+
 def simulate(scenario: Scenario | None = None, params: Params | None = None,
              config: SimConfig | None = None, key=0):
     """Validate, run one closed loop (jitted) and return its Record as numpy arrays.
@@ -268,6 +291,7 @@ def simulate(scenario: Scenario | None = None, params: Params | None = None,
     validate_config(config)
     validate_params(params)
     validate_scenario(scenario)
+    validate_start(params, scenario, config)
     with jax.enable_x64(config.dtype == "float64"):
         key = jax.random.key(key) if isinstance(key, (int, np.integer)) else key
         p = cast_floats(params, config.jnp_dtype)

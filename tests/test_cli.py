@@ -31,7 +31,11 @@ def test_paper_toml_is_the_paper_scenario():
     ref = scenarios.paper()
     for name in ("kind", "t0", "severity", "amp", "omega", "phase"):
         np.testing.assert_allclose(getattr(scen.fault, name), getattr(ref.fault, name))
+    for name in ("family", "rho0", "t0", "rate", "rho_end"):
+        np.testing.assert_allclose(getattr(scen.load, name), getattr(ref.load, name))
     np.testing.assert_allclose(scen.v0, ref.v0)
+    np.testing.assert_allclose(scen.p0, ref.p0)
+    np.testing.assert_allclose(scen.noise, ref.noise)
     assert cfg.horizon == 25.0 and cfg.controller == "anftsmc" and seed == 0
 
 
@@ -43,6 +47,14 @@ def test_paper_toml_is_the_paper_scenario():
     ({"fault": [{"channel": "w", "kind": "step", "severity": 0.1, "t0": 1}]}, "channel"),
     ({"load": {"family": "cubic"}}, "load.family"),
     ({"scenario": "mars"}, "mars"),
+    ({"fault": [{"channel": "y", "kind": "step", "severity": 0.5, "t0": 1},
+                {"channel": "y", "kind": "step", "severity": 0.2, "t0": 4}]}, "one fault per channel"),
+    ({"fault": [{"channel": "y", "kind": "sine", "severity": 0.5, "t0": 1}]}, "amp is required"),
+    ({"fault": [{"channel": "y", "kind": "step", "t0": 1}]}, "severity is required"),
+    ({"noise": "abc"}, "noise"),
+    ({"sim": {"dt": "x"}}, "sim.dt"),
+    ({"sim": {"log_every": 2.5}}, "integer"),
+    ({"p0": [1, 2]}, "p0"),
 ])
 def test_bad_config_is_refused(cfg, msg):
     with pytest.raises(ValueError, match=msg):

@@ -123,6 +123,11 @@ def test_float32_and_float64_agree_on_early_metrics():
     (lambda p, s, c: (p, s, replace(c, controller="pid")), "controller"),
     (lambda p, s, c: (p, replace(s, fault=replace(s.fault, severity=np.full(6, 1.5))), c), "severity"),
     (lambda p, s, c: (p, replace(s, load=replace(s.load, rho0=-2.0)), c), "rho0"),
+    (lambda p, s, c: (p, replace(s, load=replace(s.load, t0=float("nan"))), c), "load.t0"),
+    (lambda p, s, c: (p, replace(s, fault=replace(s.fault, severity=np.full(6, np.nan))), c), "severity"),
+    (lambda p, s, c: (p, replace(s, fault=replace(s.fault, kind=np.full(6, 1.5))), c), "fault.kind"),
+    (lambda p, s, c: (p, replace(s, p0=np.array([1.5, 1.2, 0.0])), c), "funnel"),
+    (lambda p, s, c: (p, replace(s, load=replace(s.load, rho0=10.0)), c), "m_bounds"),
 ])
 def test_bad_input_is_refused_with_the_field_named(change, field):
     p, s, c = change(Params.paper(), scenarios.paper(), SHORT)
@@ -131,9 +136,12 @@ def test_bad_input_is_refused_with_the_field_named(change, field):
 
 
 def test_tilt_clip_bounds_desired_angles():
-    s = replace(scenarios.nofault(), p0=np.array([-0.6, 1.2, 0.0]))
-    r = simulate(s, config=replace(SHORT, log_every=1))
-    assert np.all(np.abs(r.att_des) <= math.radians(60) + 1e-6)
+    from quadftc_jax.control.extraction import extract
+
+    _, _, theta = extract(jnp.array([100.0, 0.0, 10.0]), 0.0, math.radians(60))  # would need 84 deg
+    np.testing.assert_allclose(theta, math.radians(60), rtol=1e-6)
+    _, phi, _ = extract(jnp.array([0.0, -100.0, 10.0]), 0.0, math.radians(60))
+    np.testing.assert_allclose(phi, math.radians(60), rtol=1e-5)
 
 
 def test_largest_accepted_dt_matches_1ms():

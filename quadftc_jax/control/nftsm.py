@@ -78,14 +78,13 @@ def position_law(tr, terms, a_d, m_hat, sigma_hat, d_hat, grav, g: ChannelGains)
     return U, m_hat_dot
 
 
-def attitude_law(terms, acc_ref, omega, J_hat, T_hat, sigma_hat, d_hat, k_drag, g: ChannelGains):
-    """Attitude ANFTSMC (eqs 31-37, §7). terms = ``sliding_terms(e, e-dot)``; the rest (3,).
-
-    Returns (U_R [N m], J_hat-dot, T_hat-dot), each (3,).
+def attitude_law(terms, acc_ref, omega, J_hat, T_hat, sigma_hat, d_hat, k_drag, g: ChannelGains, c):
+    """Attitude ANFTSMC (eqs 31-37, §7). terms = ``sliding_terms(e, e-dot)``; c: T-hat adaptation
+    gains; the rest (3,). Returns (U_R [N m], J_hat-dot, T_hat-dot), each (3,).
     """
     S, nonsingular, rate_pow, reach = terms
     w = gyro(omega)
     tau = -T_hat * w + acc_ref - d_hat + nonsingular + reach
     U_R = (J_hat * tau + k_drag * omega * omega) / sigma_hat
     gain = S * g.beta * g.k2 * rate_pow
-    return U_R, -g.delta * tau * gain, w * gain
+    return U_R, -g.delta * tau * gain, c * w * gain  # eq 37: T-hat-dot = c (qr,pr,pq) S beta k2 |e-dot|^{beta-1}

@@ -79,7 +79,8 @@ def test_attitude_sdot_obeys_reaching_law():
         Th, Om = ref(t) + jnp.array([0.05, -0.03, 0.02]), rate(t) + jnp.array([0.3, -0.1, 0.2])
         terms = sliding_terms(Th - ref(t), Om - rate(t), ga, sgn)
         S = terms[0]
-        U_R, _, _ = attitude_law(terms, accel(t), Om, J, inertia_ratios(J), sigma, jnp.zeros(3), veh.k_drag, ga)
+        U_R, _, _ = attitude_law(terms, accel(t), Om, J, inertia_ratios(J), sigma, jnp.zeros(3), veh.k_drag, ga,
+                                 jnp.ones(3))
         x = jnp.concatenate([jnp.zeros(6), Th, Om])
         Om_dot = plant_rhs(x, jnp.zeros(3), U_R, 4.0, J, 0.0, jnp.zeros(3), jnp.concatenate([jnp.ones(3), sigma]),
                            jnp.zeros(6), veh)[9:12]
@@ -90,3 +91,35 @@ def test_attitude_sdot_obeys_reaching_law():
         eps = 1e-6
         fd = (S_of(t + eps, Th + eps * Om, Om + eps * Om_dot) - S_of(t - eps, Th - eps * Om, Om - eps * Om_dot)) / (2 * eps)
         np.testing.assert_allclose(fd, law, rtol=1e-5, atol=1e-7)
+
+
+def test_adaptive_laws_match_eqs_28_and_37():
+    """dm-hat (eq 28), dJ-hat and dT-hat (eq 37) against the formulas of DERIVATION §5 and §7."""
+    with x64():
+        n = cast_floats(NFTSMGains.paper(), jnp.float64)
+        gp, ga = split_gains(n)
+        ppf = cast_floats(PPF.paper(), jnp.float64)
+        sgn = SIGN_FUNCTIONS["tanh"]
+        e, ed = jnp.array([0.1, -0.05, 0.02]), jnp.array([-0.2, 0.1, 0.3])
+        tr = transform(ppf, e, ed, *funnel(ppf, 0.7))
+        eta_dot = tr[1] * tr[2]
+        terms = sliding_terms(tr[0], eta_dot, gp, sgn)
+        grav = jnp.array([0.0, 0.0, 9.8])
+        m_hat, sig = jnp.array([4.0, 4.5, 3.5]), jnp.array([1.0, 0.5, 0.9])
+        U, m_dot = position_law(tr, terms, jnp.zeros(3), m_hat, sig, jnp.zeros(3), grav, gp)
+        tau_p = U * sig / m_hat  # U = m-hat tau' / sigma-hat
+        S = terms[0]
+        expect = -gp.delta * tr[1] * tau_p * S * gp.beta * gp.k2 * jnp.abs(eta_dot) ** (gp.beta - 1)
+        np.testing.assert_allclose(m_dot, expect, rtol=1e-12)
+
+        ea, ead, Om = jnp.array([0.05, -0.02, 0.1]), jnp.array([0.3, -0.4, 0.2]), jnp.array([0.5, -0.3, 0.2])
+        J_hat, T_hat = jnp.array([0.14, 0.13, 0.12]), jnp.array([0.1, -0.1, 0.05])
+        aterms = sliding_terms(ea, ead, ga, sgn)
+        U_R, J_dot, T_dot = attitude_law(aterms, jnp.zeros(3), Om, J_hat, T_hat, jnp.ones(3), jnp.zeros(3),
+                                         jnp.zeros(3), ga, n.c)
+        tau = U_R / J_hat  # k_drag = 0, sigma-hat = 1
+        w = jnp.array([Om[1] * Om[2], Om[0] * Om[2], Om[0] * Om[1]])
+        rate = aterms[0] * ga.beta * ga.k2 * jnp.abs(ead) ** (ga.beta - 1)
+        np.testing.assert_allclose(J_dot, -ga.delta * tau * rate, rtol=1e-12)
+        np.testing.assert_allclose(T_dot, n.c * w * rate, rtol=1e-12)
+        assert not np.allclose(n.c, 1.0)  # the test would catch a missing c
