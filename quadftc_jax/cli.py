@@ -11,7 +11,7 @@ import time
 import numpy as np
 
 from . import claims, metrics, plots
-from .config import ConfigError, load_toml
+from .config import ConfigError, load_gains, load_toml
 from .params import CONTROLLERS, Params, SimConfig
 from .pytree import replace
 from .scenarios import SCENARIOS, get, with_noise
@@ -82,6 +82,8 @@ def cmd_simulate(args) -> int:
     if args.noise is not None:
         scen = with_noise(scen, args.noise)
     seed = args.seed if args.seed is not None else seed
+    if args.gains:
+        params = load_gains(args.gains, params)
     rec, m, wall = _run(scen, params, cfg, seed)
     os.makedirs(args.out, exist_ok=True)
     save_trajectory(os.path.join(args.out, "trajectory.npz"), rec)
@@ -116,6 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--plant", choices=("coupled", "decoupled"))
     s.add_argument("--observer-model", choices=("true", "adaptive"), dest="observer_model")
     s.add_argument("--float64", action="store_true")
+    s.add_argument("--gains", help="gains file (TOML [group] tables, as written by `quadftc tune`) over the config's")
     s.add_argument("--out", default="results/simulate")
     s.set_defaults(func=cmd_simulate)
     return p

@@ -152,14 +152,31 @@ def from_dict(d: dict[str, Any]):
     return scen, params, cfg, seed
 
 
+def _read_toml(path: str) -> dict:
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{path}: not valid TOML: {e}") from e
+
+
+def load_gains(path: str, params: Params) -> Params:
+    """``params`` with the groups of a gains file replaced (``quadftc tune`` writes one).
+
+    The file holds ``[group]`` tables of ``Params`` fields, e.g. ``[nftsm]`` with ``alpha = [...]`` (6,),
+    the same form as a run config's ``[gains.<group>]`` tables. The result is validated.
+    """
+    from .params import validate_params
+
+    params = gains_from_table(params, _read_toml(path))
+    validate_params(params)
+    return params
+
+
 def load_toml(path: str, scenario: str | None = None):
     """Parse and check a run config file; ``scenario`` replaces its base scenario (the file's
     load, fault, noise and initial-state overrides still apply on top)."""
-    try:
-        with open(path, "rb") as f:
-            d = tomllib.load(f)
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{path}: not valid TOML: {e}") from e
+    d = _read_toml(path)
     if scenario is not None:
         d["scenario"] = scenario
     return from_dict(d)

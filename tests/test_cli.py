@@ -76,3 +76,18 @@ def test_scenario_flag_replaces_base_but_keeps_file_overrides(tmp_path):
     f.write_text('scenario = "paper"\nnoise = 0.0\n[sim]\nhorizon = 2.0\n')
     scen, _, cfg, _ = load_toml(str(f), scenario="nofault")
     assert np.all(np.asarray(scen.fault.kind) == 0) and np.all(scen.noise == 0.0) and cfg.horizon == 2.0
+
+
+def test_gains_file_overrides_and_is_validated(tmp_path):
+    from quadftc_jax.config import load_gains
+    from quadftc_jax.params import Params
+
+    good = tmp_path / "gains.toml"
+    good.write_text("[nftsm]\nk1 = [0.2, 0.2, 0.2, 0.1, 0.1, 0.1]\n")
+    p = load_gains(str(good), Params.paper())
+    np.testing.assert_allclose(p.nftsm.k1, [0.2, 0.2, 0.2, 0.1, 0.1, 0.1])
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[nftsm]\nbeta = 2.5\n")
+    with pytest.raises(ValueError, match="beta"):
+        load_gains(str(bad), Params.paper())
+    assert main(["simulate", "--gains", str(bad), "--horizon", "0.1", "--out", str(tmp_path / "o")]) == 2
