@@ -1,4 +1,4 @@
-"""`quadftc` command line: reproduce | simulate."""
+"""`quadftc` command line: reproduce | simulate | campaign | plot."""
 
 from __future__ import annotations
 
@@ -97,6 +97,65 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def _use_host_devices(n: int | None) -> None:
+    """Split the CPU into n XLA host devices (default: one per core) before JAX starts its backend."""
+    import jax
+
+    jax.config.update("jax_num_cpu_devices", n or os.cpu_count() or 1)
+
+
+def cmd_campaign(args) -> int:
+    from . import campaign
+    from .campaign.plots import draw
+
+    if args.executor == "local":
+        _use_host_devices(args.devices)
+    ctrls = args.controllers.split(",") if args.controllers else None
+    spec = campaign.load(args.config or campaign.spec.DEFAULT, args.runs, ctrls)
+    out = args.out or os.path.join("results", spec.name)
+    try:
+        s = campaign.run(spec, out, config_path=args.config, gains_path=args.gains, resume=args.resume,
+                         executor=args.executor, devices=args.devices, chunk=args.chunk, address=args.address,
+                         n_trajectories=args.save_trajectories, progress=not args.quiet)
+    except KeyboardInterrupt:
+        print(f"quadftc: interrupted; finished chunks are kept in {out}: rerun with --resume", file=sys.stderr)
+        return 130
+    print(f"{'controller':10s} {'runs':>7s} {'success':>8s} {'wilson95':>15s} {'ppf p50/max':>13s} "
+          f"{'rms_pos p50 [m]':>16s}  crashes (nonfinite/tilt/ppf)")
+    for c, r in s["controllers"].items():
+        m = r["metrics"]
+        lo, hi = r["wilson95"]
+        cr = r["crash_reasons"]
+        print(f"{c:10s} {r['runs']:7d} {r['success_rate']:8.3f} {f'[{lo:.3f}, {hi:.3f}]':>15s} "
+              f"{m['ppf_ratio_max'].get('p50', float('nan')):6.3f}/{m['ppf_ratio_max'].get('max', float('nan')):<6.3f} "
+              f"{m['rms_pos_norm'].get('p50', float('nan')):16.4f}  {cr['nonfinite']}/{cr['tilt']}/{cr['ppf']}")
+    if "paired" in s:
+        print("paired outcomes:", ", ".join(f"{k}={v}" for k, v in s["paired"].items()))
+    paths = draw(out)
+    print(f"wrote runs.csv, summary.json and {len(paths)} plots to {out}")
+    return 0
+
+
+def cmd_plot(args) -> int:
+    from .campaign.plots import draw
+
+    if not os.path.exists(os.path.join(args.dir, "runs.csv")):
+        raise FileNotFoundError(f"{args.dir}/runs.csv not found: not a finished campaign folder")
+    for p in draw(args.dir):
+        print(p)
+    return 0
+
+
+def _signals_raise() -> None:
+    """SIGTERM behaves like Ctrl-C (finished chunks are on disk already; the run is resumable)."""
+    import signal
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, handler)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="quadftc", description="ANFTSMC quadrotor fault-tolerant control in JAX")
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -121,11 +180,31 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--gains", help="gains file (TOML [group] tables, as written by `quadftc tune`) over the config's")
     s.add_argument("--out", default="results/simulate")
     s.set_defaults(func=cmd_simulate)
+    c = sub.add_parser("campaign", help="Monte-Carlo / grid fault campaign from a TOML file (default: built-in)")
+    c.add_argument("config", nargs="?", help="campaign TOML (e.g. sweeps/faults_mc.toml); none: a built-in demo")
+    c.add_argument("--runs", type=int, help="number of runs (overrides campaign.runs)")
+    c.add_argument("--out", help="results folder (default results/<campaign name>)")
+    c.add_argument("--resume", action="store_true", help="finish an interrupted campaign in --out")
+    c.add_argument("--executor", choices=("local", "ray"), default="local")
+    c.add_argument("--address", help="Ray cluster address (with --executor ray; default: start a local one)")
+    c.add_argument("--devices", type=int, help="local XLA devices (default: one per CPU core)")
+    c.add_argument("--chunk", type=int, help="runs per compiled chunk (default: fits 1 GiB of logs)")
+    c.add_argument("--controllers", help="comma-separated, e.g. anftsmc,asmc (overrides the file)")
+    c.add_argument("--gains", help="gains file ([group] tables, as written by `quadftc tune`)")
+    c.add_argument("--save-trajectories", type=int, default=0, dest="save_trajectories", metavar="K",
+                   help="keep the full trajectories of the K worst and K random runs per controller")
+    c.add_argument("--quiet", action="store_true", help="no progress bar")
+    c.set_defaults(func=cmd_campaign)
+    pl = sub.add_parser("plot", help="redraw a campaign's plots from its results folder")
+    pl.add_argument("dir")
+    pl.set_defaults(func=cmd_plot)
     return p
 
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    if args.cmd == "campaign":
+        _signals_raise()
     if getattr(args, "cmd", None) == "simulate" and not args.config and not args.scenario:
         args.scenario = "paper"
     try:

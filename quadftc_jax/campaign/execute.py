@@ -1,0 +1,114 @@
+"""Run chunks of a campaign: one jitted vmap(rollout -> metrics) per (controller, chunk size).
+
+A chunk is a fixed-size block of run indices (the last one padded by repeating its final run, then
+trimmed), so every chunk of a campaign hits the same compiled function. Two executors:
+
+- ``local``: one worker thread per local XLA device (``--devices N`` host devices on a CPU), each
+  pulling whole chunks from a queue and running them on its device. Results do not depend on
+  which device ran a chunk or how many there are (tests/campaign/test_determinism.py).
+- ``ray``: each chunk is a Ray task running the same function in a worker process.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import queue
+import threading
+from collections.abc import Iterator
+
+import jax
+import numpy as np
+
+from .. import metrics
+from ..params import Params
+from ..pytree import cast_floats
+from ..sim import rollout
+from .sampling import build, run_keys, sample
+from .spec import CampaignSpec, from_dict
+
+
+@functools.cache
+def _chunk_fn(cfg):
+    has_est = cfg.controller == "anftsmc" and cfg.estimator != "none"
+
+    def one(p, s, k):
+        recs, _ = rollout(p, s, k, cfg)
+        return metrics.compute(recs, s, p.ppf, cfg.horizon, has_est)
+
+    return jax.jit(jax.vmap(one))
+
+
+def chunk_indices(runs: int, chunk: int, k: int) -> np.ndarray:
+    """Run indices of chunk k (unpadded)."""
+    return np.arange(k * chunk, min((k + 1) * chunk, runs))
+
+
+def run_chunk(spec: CampaignSpec, params: Params, controller: str, idx: np.ndarray, chunk: int,
+              device=None) -> dict[str, np.ndarray]:
+    """Metrics of runs ``idx`` under ``controller`` as {field: (len(idx), ...) numpy}."""
+    cfg = dataclasses.replace(spec.sim, controller=controller)
+    pad = np.concatenate([idx, np.full(chunk - len(idx), idx[-1])])
+    scen, p = build(spec, sample(spec, pad), params)
+    with jax.enable_x64(cfg.dtype == "float64"):
+        args = (cast_floats(p, cfg.jnp_dtype), cast_floats(scen, cfg.jnp_dtype), run_keys(spec, pad))
+        if device is not None:
+            args = jax.device_put(args, device)
+        out = _chunk_fn(cfg)(*args)
+        return {k: np.asarray(v)[: len(idx)] for k, v in out._asdict().items()}
+
+
+Task = tuple[str, int]  # (controller, chunk number)
+
+
+def local(spec: CampaignSpec, params: Params, chunk: int, tasks: list[Task], devices: list,
+          ) -> Iterator[tuple[Task, dict]]:
+    """Yield (task, metrics) as chunks finish, one worker thread per device."""
+    todo: queue.Queue = queue.Queue()
+    for t in tasks:
+        todo.put(t)
+    done: queue.Queue = queue.Queue()
+
+    def worker(dev):
+        while True:
+            try:
+                t = todo.get_nowait()
+            except queue.Empty:
+                return
+            try:
+                done.put((t, run_chunk(spec, params, t[0], chunk_indices(spec.runs, chunk, t[1]), chunk, dev)))
+            except Exception as e:  # noqa: BLE001 -- re-raised in the main thread
+                done.put((t, e))
+                return
+
+    threads = [threading.Thread(target=worker, args=(d,), daemon=True) for d in devices]
+    for th in threads:
+        th.start()
+    for _ in tasks:
+        t, res = done.get()
+        if isinstance(res, Exception):
+            raise res
+        yield t, res
+
+
+def _ray_task(raw: dict, gains: dict, controller: str, idx: np.ndarray, chunk: int) -> dict:
+    from ..config import gains_from_table
+
+    spec = from_dict(raw)
+    return run_chunk(spec, gains_from_table(Params.paper(), gains), controller, idx, chunk)
+
+
+def ray(spec: CampaignSpec, gains: dict, chunk: int, tasks: list[Task], address: str | None,
+        ) -> Iterator[tuple[Task, dict]]:
+    """Yield (task, metrics) as Ray tasks finish. ``address``: a running cluster (None: start one locally)."""
+    import ray as ray_mod
+
+    if not ray_mod.is_initialized():
+        ray_mod.init(address=address, include_dashboard=False, log_to_driver=False)
+    remote = ray_mod.remote(_ray_task)
+    pending = {remote.remote(spec.raw, gains, c, chunk_indices(spec.runs, chunk, k), chunk): (c, k)
+               for c, k in tasks}
+    while pending:
+        ready, _ = ray_mod.wait(list(pending), num_returns=1)
+        for ref in ready:
+            yield pending.pop(ref), ray_mod.get(ref)

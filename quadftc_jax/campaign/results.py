@@ -1,0 +1,228 @@
+"""A campaign's results folder: manifest, atomic per-chunk files, runs.csv and summary.json.
+
+    DIR/config.toml        the campaign file exactly as given (the built-in default if none)
+    DIR/manifest.json      normalised config + digest, versions, chunk size, executor, devices
+    DIR/chunks/<controller>/c<k>.npz   metrics of chunk k, written to a temp file then renamed
+    DIR/runs.csv           one row per (run, controller): sampled quantities, metrics, success
+    DIR/summary.json       per controller: success rate + Wilson 95 % interval, crash reasons,
+                           percentiles, worst runs; paired outcome counts between controllers
+"""
+
+from __future__ import annotations
+
+import csv
+import glob
+import json
+import math
+import os
+
+import numpy as np
+
+from ..metrics import CRASH_REASONS, EVENT_LABELS
+from ..model.faults import CHANNELS
+from .spec import AXES, CampaignSpec
+
+Z95 = 1.959963984540054
+ATT = CHANNELS[3:]
+# per-field column labels (axis 0 of each metric; event x axis for the (7, 3) fields)
+LABELS = {"settle_pos": AXES, "settle_att": ATT, "rms_pos": AXES, "rms_att": ATT, "event_t": EVENT_LABELS,
+          "event_peak_pos": (EVENT_LABELS, AXES), "event_peak_att": (EVENT_LABELS, ATT),
+          "event_recovery_pos": EVENT_LABELS, "event_recovery_att": EVENT_LABELS, "ppf_ratio": AXES,
+          "fault_est_err": CHANNELS, "fault_est_err_max": CHANNELS, "fault_est_time": CHANNELS, "max_U_R": ATT}
+# derived one-number-per-run columns (the ones summarised and plotted first)
+HEADLINE = ("ppf_ratio_max", "rms_pos_norm", "rms_att_norm", "recovery_pos_max", "max_U_R_max", "crash_time")
+
+
+def atomic_write(path: str, write) -> None:
+    """write(tmp_path) then rename over ``path``, so a kill leaves either the old file or the new one."""
+    tmp = f"{path}.tmp{os.getpid()}"
+    write(tmp)
+    with open(tmp, "rb") as f:
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def chunk_path(out: str, controller: str, k: int) -> str:
+    return os.path.join(out, "chunks", controller, f"c{k:06d}.npz")
+
+
+def save_chunk(out: str, controller: str, k: int, idx: np.ndarray, res: dict) -> None:
+    path = chunk_path(out, controller, k)
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+
+    def write(tmp):
+        with open(tmp, "wb") as f:
+            np.savez(f, run=idx, **res)
+
+    atomic_write(path, write)
+
+
+def done_chunks(out: str, controller: str) -> set[int]:
+    """Chunk numbers already on disk (temp files of an interrupted write are removed)."""
+    d = os.path.join(out, "chunks", controller)
+    for tmp in glob.glob(os.path.join(d, "*.tmp*")):
+        os.remove(tmp)
+    return {int(os.path.basename(p)[1:7]) for p in glob.glob(os.path.join(d, "c*.npz"))}
+
+
+def load_chunks(out: str, controller: str) -> dict[str, np.ndarray]:
+    parts = [dict(np.load(p)) for p in sorted(glob.glob(os.path.join(out, "chunks", controller, "c*.npz")))]
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+def _nanmax(a, axis):
+    a = np.asarray(a, dtype=np.float64)
+    ok = np.isfinite(a).any(axis=axis)
+    return np.where(ok, np.nanmax(np.where(np.isfinite(a), a, -np.inf), axis=axis), np.nan)
+
+
+def flatten(m: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Metric arrays -> named (B,) columns, headline columns first."""
+    cols = {"success": ~m["crash"].astype(bool),
+            "crash_reason": np.asarray(CRASH_REASONS, dtype=object)[m["crash_reason"]],
+            "ppf_ratio_max": _nanmax(m["ppf_ratio"], 1),
+            "rms_pos_norm": np.sqrt(np.sum(np.asarray(m["rms_pos"], np.float64) ** 2, axis=1)),
+            "rms_att_norm": np.sqrt(np.sum(np.asarray(m["rms_att"], np.float64) ** 2, axis=1)),
+            "recovery_pos_max": _nanmax(m["event_recovery_pos"], 1),
+            "max_U_R_max": _nanmax(m["max_U_R"], 1), "crash_time": m["crash_time"]}
+    for k, v in m.items():
+        if k in ("run", "crash", "crash_reason", "crash_time"):
+            continue
+        lab = LABELS.get(k)
+        if lab is None:
+            cols[k] = v
+        elif isinstance(lab, tuple) and isinstance(lab[0], tuple):
+            for i, e in enumerate(lab[0]):
+                for j, a in enumerate(lab[1]):
+                    cols[f"{k}_{e}_{a}"] = v[:, i, j]
+        else:
+            for i, a in enumerate(lab):
+                cols[f"{k}_{a}"] = v[:, i]
+    return cols
+
+
+def _strings(v: np.ndarray) -> np.ndarray:
+    """A column as CSV cells: floats to 9 significant digits (float32 round-trips), NaN as empty."""
+    v = np.asarray(v)
+    if v.dtype == bool:
+        return np.where(v, "1", "0")
+    if np.issubdtype(v.dtype, np.integer):
+        return v.astype(str)
+    if np.issubdtype(v.dtype, np.floating):
+        v = v.astype(np.float64)
+        return np.where(np.isfinite(v), np.char.mod("%.9g", np.nan_to_num(v)), "")
+    return v.astype(str)
+
+
+def write_runs_csv(path: str, cols: dict[str, np.ndarray]) -> None:
+    """One row per (run, controller); NaN (not applicable / never settled) is an empty cell."""
+    cells = [_strings(v) for v in cols.values()]
+
+    def write(tmp):
+        with open(tmp, "w", newline="") as f:
+            f.write(",".join(cols) + "\n")
+            f.writelines(",".join(row) + "\n" for row in zip(*cells, strict=True))
+
+    atomic_write(path, write)
+
+
+def assemble(out: str, spec: CampaignSpec, table: dict) -> dict[str, np.ndarray]:
+    """Columns of runs.csv (controllers in config order, runs in index order) from the chunk files."""
+    parts = []
+    for c in spec.controllers:
+        m = load_chunks(out, c)
+        order = np.argsort(m["run"], kind="stable")
+        m = {k: v[order] for k, v in m.items()}
+        if not np.array_equal(m["run"], np.arange(spec.runs)):
+            raise RuntimeError(f"{out}: chunks of {c} do not cover runs 0..{spec.runs - 1}")
+        parts.append({"run": m["run"], "controller": np.full(spec.runs, c, dtype=object), **table, **flatten(m)})
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion k/n."""
+    if n == 0:
+        return (math.nan, math.nan)
+    p = k / n
+    den = 1 + z * z / n
+    mid = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return (max(0.0, mid - half), min(1.0, mid + half))
+
+
+def percentiles(x: np.ndarray) -> dict:
+    """p50/p90/p99/max over the finite values, and how many there were (NaN = not applicable)."""
+    x = np.asarray(x, dtype=np.float64)
+    f = x[np.isfinite(x)]
+    if not f.size:
+        return {"n": 0}
+    p50, p90, p99 = np.percentile(f, [50, 90, 99])
+    return {"n": int(f.size), "p50": float(p50), "p90": float(p90), "p99": float(p99), "max": float(f.max())}
+
+
+def _json(v):
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, (np.integer, int)):
+        return int(v)
+    if isinstance(v, (float, np.floating)):
+        return float(v) if math.isfinite(v) else None
+    return str(v)
+
+
+def worst_runs(cols: dict, controller: str, n: int) -> np.ndarray:
+    """Row numbers of the n worst runs of a controller: failures first, then by max PPF ratio."""
+    rows = np.nonzero(cols["controller"] == controller)[0]
+    ratio = np.nan_to_num(np.asarray(cols["ppf_ratio_max"][rows], np.float64), nan=np.inf)
+    order = np.lexsort((-ratio, cols["success"][rows].astype(bool)))
+    return rows[order[:n]]
+
+
+def summarise(cols: dict, spec: CampaignSpec, quantities: list[str], n_worst: int = 10) -> dict:
+    """summary.json: per controller success rate (Wilson 95 %), crash reasons, metric percentiles,
+    worst runs; with two controllers, paired outcome counts on the same scenarios."""
+    skip = {"run", "controller", "success", "crash_reason", "cell", *quantities}
+    metric_cols = [k for k in cols if k not in skip]
+    out = {"name": spec.name, "runs": spec.runs, "controllers": {}}
+    for c in spec.controllers:
+        sel = cols["controller"] == c
+        succ = cols["success"][sel].astype(bool)
+        ok = int(succ.sum())
+        lo, hi = wilson(ok, int(sel.sum()))
+        reasons = cols["crash_reason"][sel]
+        keep = ("run", "success", "crash_reason", *HEADLINE, *quantities)
+        out["controllers"][c] = {
+            "runs": int(sel.sum()), "successes": ok, "success_rate": ok / int(sel.sum()), "wilson95": [lo, hi],
+            "crash_reasons": {r: int(np.sum(reasons == r)) for r in CRASH_REASONS[1:]},
+            "metrics": {k: percentiles(cols[k][sel]) for k in metric_cols},
+            "worst": [{k: _json(cols[k][i]) for k in keep} for i in worst_runs(cols, c, n_worst)]}
+    if len(spec.controllers) == 2:
+        a, b = spec.controllers
+        sa, sb = (cols["success"][cols["controller"] == c].astype(bool) for c in (a, b))
+        out["paired"] = {"both": int(np.sum(sa & sb)), f"only_{a}": int(np.sum(sa & ~sb)),
+                         f"only_{b}": int(np.sum(~sa & sb)), "neither": int(np.sum(~sa & ~sb))}
+    return out
+
+
+def write_json(path: str, obj) -> None:
+    def write(tmp):
+        with open(tmp, "w") as f:
+            json.dump(obj, f, indent=2, allow_nan=False)
+
+    atomic_write(path, write)
+
+
+def read_runs_csv(path: str) -> dict[str, np.ndarray]:
+    """runs.csv back as columns: numbers as float64 (empty cells NaN), labels as str arrays."""
+    with open(path, newline="") as f:
+        r = csv.reader(f)
+        header = next(r)
+        data = list(zip(*r, strict=True))
+    cols = {}
+    for h, v in zip(header, data, strict=True):
+        a = np.asarray(v, dtype=object)
+        try:
+            cols[h] = np.where(a == "", "nan", a).astype(np.float64)
+        except ValueError:
+            cols[h] = a.astype(str)
+    return cols

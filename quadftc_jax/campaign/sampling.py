@@ -1,0 +1,147 @@
+"""Seeded sampling of per-run quantities and the batched pytrees they define.
+
+Run i's draws depend only on (campaign seed, i, quantity name): every quantity gets the key
+fold_in(fold_in(key(seed), crc32(name)), i), so chunking, device count and executor cannot change
+them, and adding a quantity leaves the others' draws alone. Grid quantities take run i's cell
+i mod n_cells (first grid leaf slowest).
+"""
+
+from __future__ import annotations
+
+import zlib
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..config import ConfigError
+from ..model.faults import CHANNELS, KINDS
+from ..model.payload import FAMILIES
+from ..model.reference import reference_at
+from ..params import Params
+from ..pytree import cast_floats, replace
+from ..scenarios import Scenario, get, validate_scenario
+from .spec import AXES, CampaignSpec, Dist
+
+FAULT_DEFAULTS = {"amp": 0.0, "omega": 0.0, "phase": 0.0, "duration": 1.0}
+
+
+def _qkey(seed: int, name: str):
+    return jax.random.fold_in(jax.random.key(seed), zlib.crc32(name.encode()) & 0x7FFFFFFF)
+
+
+def run_keys(spec: CampaignSpec, idx: np.ndarray):
+    """(B,) disturbance keys of runs ``idx``: shared by every controller of the campaign."""
+    base = _qkey(spec.seed, "disturbance")
+    return jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.asarray(idx, jnp.uint32))
+
+
+def _draw(d: Dist, seed: int, idx: np.ndarray) -> np.ndarray:
+    keys = jax.vmap(lambda i: jax.random.fold_in(_qkey(seed, d.name), i))(jnp.asarray(idx, jnp.uint32))
+    a = d.args
+    if d.kind == "choice":
+        vals = d.values
+        w = np.asarray(a.get("weights", np.ones(len(vals))), dtype=np.float32)
+        logits = jnp.log(jnp.asarray(w / w.sum()))
+        j = np.asarray(jax.vmap(lambda k: jax.random.categorical(k, logits))(keys))
+        return np.asarray(vals, dtype=object if d.categories else np.float64)[j]
+    if d.kind == "normal":
+        lo = (a.get("low", -np.inf) - a["mean"]) / a["std"]
+        hi = (a.get("high", np.inf) - a["mean"]) / a["std"]
+        z = np.asarray(jax.vmap(lambda k: jax.random.truncated_normal(k, lo, hi))(keys), dtype=np.float64)
+        return np.clip(a["mean"] + a["std"] * z, a.get("low", -np.inf), a.get("high", np.inf))
+    u = np.asarray(jax.vmap(lambda k: jax.random.uniform(k))(keys), dtype=np.float64)
+    if d.kind == "uniform":
+        return a["low"] + (a["high"] - a["low"]) * u
+    return np.exp(np.log(a["low"]) + (np.log(a["high"]) - np.log(a["low"])) * u)  # loguniform
+
+
+def sample(spec: CampaignSpec, idx) -> dict[str, np.ndarray]:
+    """{quantity name: (B,) values} for runs ``idx`` (labels as str arrays), plus ``cell`` for grids."""
+    idx = np.asarray(idx, dtype=np.int64)
+    table: dict[str, np.ndarray] = {}
+    cell = idx % spec.n_cells
+    stride = spec.n_cells
+    for d in spec.grid:
+        stride //= len(d.values)
+        table[d.name] = np.asarray(d.values, dtype=object if d.categories else np.float64)[(cell // stride)
+                                                                                        % len(d.values)]
+    for d in spec.dists:
+        if d.kind == "fixed":
+            table[d.name] = np.full(idx.shape, d.values[0], dtype=object if d.categories else np.float64)
+        elif d.kind != "grid":
+            table[d.name] = _draw(d, spec.seed, idx)
+    if spec.grid:
+        table["cell"] = cell
+    return {d.name: table[d.name] for d in spec.dists} | ({"cell": cell} if spec.grid else {})
+
+
+def _broadcast(tree, n: int):
+    return jax.tree_util.tree_map(lambda x: np.broadcast_to(np.asarray(x), (n, *np.shape(x))).copy(), tree)
+
+
+def build(spec: CampaignSpec, table: dict, params: Params) -> tuple[Scenario, Params]:
+    """Batched (leading axis B) numpy Scenario and Params of the sampled runs."""
+    n = len(next(iter(table.values()))) if table else 1
+    scen = _broadcast(get(spec.scenario), n)
+    f = {k: np.array(getattr(scen.fault, k)) for k in ("kind", "t0", "severity", "amp", "omega", "phase",
+                                                          "duration")}
+    for j in range(spec.n_faults):
+        q = lambda k, default=None, j=j: table.get(f"fault{j}.{k}", default)
+        ch = np.array([CHANNELS.index(c) for c in q("channel")])
+        mask = ch[:, None] == np.arange(6)
+        vals = {"kind": np.array([KINDS[k] for k in q("kind")]), "t0": q("t0"), "severity": q("severity", 0.0),
+                **{k: q(k, v) for k, v in FAULT_DEFAULTS.items()}}
+        for k, v in vals.items():
+            f[k] = np.where(mask, np.broadcast_to(np.asarray(v, dtype=f[k].dtype), (n,))[:, None], f[k])
+    scen = replace(scen, fault=replace(scen.fault, **f))
+    load = {k: np.asarray(table[f"load.{k}"], dtype=np.float64) for k in ("rho0", "t0", "rate", "rho_end")
+            if f"load.{k}" in table}
+    if "load.family" in table:
+        load["family"] = np.array([FAMILIES[x] for x in table["load.family"]], dtype=np.int32)
+    scen = replace(scen, load=replace(scen.load, **load))
+    if "noise" in table:
+        scen = replace(scen, noise=np.repeat(table["noise"][:, None], 6, axis=1))
+    off = np.stack([table.get(f"p0_offset.{a}", np.zeros(n)) for a in AXES], axis=1)
+    scen = replace(scen, p0=scen.p0 + off)
+    params = _broadcast(params, n)
+    gains = {}
+    for name, v in table.items():
+        if not name.startswith("gains."):
+            continue
+        _, group, field, *chan = name.split(".")
+        arr = gains.setdefault((group, field), np.array(getattr(getattr(params, group), field)))
+        labels = AXES if field == "c" else CHANNELS
+        cols = [labels.index(chan[0])] if chan else slice(None)
+        arr[:, cols] = np.asarray(v, dtype=np.float64)[:, None]
+    for (group, field), arr in gains.items():
+        params = replace(params, **{group: replace(getattr(params, group), **{field: arr})})
+    return scen, params
+
+
+def _first_bad(ok: np.ndarray, idx: np.ndarray, what: str):
+    if not np.all(ok):
+        i = int(idx[np.argmin(ok)])
+        raise ConfigError(f"run {i}: {what} (the distributions allow impossible runs; narrow them)")
+
+
+def check(spec: CampaignSpec, scen: Scenario, params: Params, idx: np.ndarray) -> None:
+    """Refuse sampled runs that cannot be simulated, naming the first bad run and the constraint."""
+    f, n = scen.fault, params.nftsm
+    worst = 1.0 - f.severity - np.abs(f.amp) * (f.kind == KINDS["sine"])
+    _check_rows = lambda ok, what: _first_bad(np.all(ok, axis=tuple(range(1, np.ndim(ok)))), idx, what)
+    _check_rows((f.kind == 0) | (worst >= 0), "fault severity + sine amplitude exceeds 1 (negative effectiveness)")
+    _check_rows((n.beta > 1) & (n.beta < 2), "nftsm.beta must satisfy 1 < beta < 2")
+    _check_rows(n.alpha > n.beta, "nftsm.alpha must be > beta")
+    validate_scenario(scen)
+    if "anftsmc" not in spec.controllers:
+        return
+    with jax.enable_x64(True):
+        ref = cast_floats(jax.tree_util.tree_map(lambda x: x[0], scen.reference), jnp.float64)
+        p_d = np.asarray(reference_at(ref, 0.0)[0])
+    e0, ppf = scen.p0 - p_d, params.ppf
+    _check_rows((e0 > -ppf.kappa_l * ppf.mu0) & (e0 < ppf.kappa_u * ppf.mu0),
+                "initial position error outside the PPF funnel (eq 20 undefined); narrow vary.p0_offset")
+    m0 = params.vehicle.m0 + scen.load.rho0
+    mb = n.m_bounds
+    _check_rows((m0 >= mb[:, 0]) & (m0 <= mb[:, 1]), "take-off mass outside nftsm.m_bounds; narrow vary.load.rho0")

@@ -1,0 +1,268 @@
+"""Campaign configs: distributions over per-run quantities, parsed from TOML and checked strictly.
+
+A campaign file (``sweeps/faults_mc.toml``) has a ``[campaign]`` table (name, base scenario, runs or
+repeats, seed, controllers), an optional ``[sim]`` table (``SimConfig`` fields) and a ``[vary]`` tree whose
+leaves are distributions::
+
+    [vary]
+    noise = { dist = "loguniform", low = 0.01, high = 0.3 }
+    [[vary.fault]]                      # one or more faults, each on top of the base scenario's
+    channel = { dist = "choice", values = ["x", "y", "z", "phi", "theta", "psi"] }
+    severity = { dist = "grid", values = [0.2, 0.4, 0.6] }
+    t0 = { dist = "uniform", low = 3.0, high = 20.0 }
+
+A leaf is a bare value (fixed) or a table with ``dist`` = fixed | uniform | loguniform | normal (mean,
+std, optional low/high: truncated) | choice (values, optional weights) | grid (values, or low/high/num).
+Grid leaves form a full-factorial design; run i takes cell i mod n_cells (first grid leaf slowest).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import tomllib
+from typing import Any
+
+import numpy as np
+
+from ..config import ConfigError, _check_keys, _sim_config
+from ..model.faults import CHANNELS, KINDS
+from ..model.payload import FAMILIES
+from ..params import CONTROLLERS, NFTSMGains, SimConfig, validate_config
+from ..scenarios import SCENARIOS
+
+DISTS = {"fixed": ("value",), "uniform": ("low", "high"), "loguniform": ("low", "high"),
+         "normal": ("mean", "std", "low", "high"), "choice": ("values", "weights"),
+         "grid": ("values", "low", "high", "num")}
+INF = math.inf
+FAULT_KINDS = tuple(k for k in KINDS if k != "none")
+# quantity -> (allowed interval, categories or None); t0 intervals are capped at the horizon later
+FAULT_FIELDS = {"channel": (None, CHANNELS), "kind": (None, FAULT_KINDS), "t0": ((0.0, INF), None),
+                "severity": ((0.0, 1.0), None), "amp": ((0.0, 1.0), None), "omega": ((0.0, INF), None),
+                "phase": ((-INF, INF), None), "duration": ((1e-6, INF), None)}
+LOAD_FIELDS = {"family": (None, tuple(FAMILIES)), "rho0": ((0.0, INF), None), "t0": ((0.0, INF), None),
+               "rate": ((0.0, INF), None), "rho_end": ((0.0, INF), None)}
+AXES = ("x", "y", "z")
+GAIN_GROUPS = {"nftsm": NFTSMGains}
+GAIN_FIELDS = ("alpha", "beta", "k1", "k2", "q", "p", "delta", "c", "eps")
+
+
+@dataclasses.dataclass(frozen=True)
+class Dist:
+    """One per-run quantity's distribution. ``name`` is its dotted path (a runs.csv column)."""
+
+    name: str
+    kind: str  # one of DISTS
+    args: dict  # the table's numbers / values
+    categories: tuple | None = None  # allowed string values (choice/grid/fixed over labels)
+
+    @property
+    def values(self) -> list:
+        """The support of a discrete distribution (choice, grid, fixed)."""
+        if self.kind == "fixed":
+            return [self.args["value"]]
+        if self.kind == "grid" and "values" not in self.args:
+            return list(np.linspace(self.args["low"], self.args["high"], int(self.args["num"])))
+        return list(self.args["values"])
+
+    def support(self) -> tuple[float, float]:
+        """(min, max) of a numeric distribution's values."""
+        if self.kind in ("uniform", "loguniform"):
+            return self.args["low"], self.args["high"]
+        if self.kind == "normal":
+            return self.args.get("low", -INF), self.args.get("high", INF)
+        v = self.values
+        return min(v), max(v)
+
+
+@dataclasses.dataclass(frozen=True)
+class CampaignSpec:
+    """A parsed, validated campaign."""
+
+    name: str
+    scenario: str  # base scenario (scenarios.SCENARIOS)
+    runs: int
+    seed: int
+    controllers: tuple[str, ...]
+    sim: SimConfig
+    dists: tuple[Dist, ...]
+    n_faults: int  # number of [[vary.fault]] entries
+    raw: dict  # the normalised config (what config.toml records; its hash guards --resume)
+
+    @property
+    def grid(self) -> tuple[Dist, ...]:
+        return tuple(d for d in self.dists if d.kind == "grid")
+
+    @property
+    def n_cells(self) -> int:
+        return int(np.prod([len(d.values) for d in self.grid])) if self.grid else 1
+
+    def digest(self) -> str:
+        return hashlib.sha256(json.dumps(self.raw, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _number(v, where):
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ConfigError(f"{where} = {v!r} must be a finite number")
+    return float(v)
+
+
+def _dist(name: str, leaf: Any, interval, categories) -> Dist:
+    """Parse one leaf (bare value or {dist = ...}) and check it against the quantity's domain."""
+    if not isinstance(leaf, dict):
+        leaf = {"dist": "fixed", "value": leaf}
+    kind = leaf.get("dist")
+    if kind not in DISTS:
+        raise ConfigError(f"vary.{name}.dist = {kind!r}; expected one of {sorted(DISTS)}")
+    _check_keys(leaf, {"dist", *DISTS[kind]}, f"vary.{name}.")
+    args = {k: v for k, v in leaf.items() if k != "dist"}
+    where = f"vary.{name}"
+    if categories is not None and (kind not in ("fixed", "choice", "grid") or (kind == "grid" and "values" not in args)):
+        raise ConfigError(f"{where} takes labels {list(categories)}: use a fixed value, choice or grid values")
+    need = {"fixed": ("value",), "uniform": ("low", "high"), "loguniform": ("low", "high"),
+            "normal": ("mean", "std"), "choice": ("values",)}.get(kind, ())
+    if kind == "grid":
+        need = ("values",) if "values" in args else ("low", "high", "num")
+    for k in need:
+        if k not in args:
+            raise ConfigError(f"{where}.{k} is required for dist = {kind!r}")
+    if kind in ("choice", "grid") and "values" in args and (not isinstance(args["values"], list)
+                                                              or not args["values"]):
+        raise ConfigError(f"{where}.values must be a non-empty list")
+    if kind == "choice" and "weights" in args:
+        w = args["weights"]
+        if (not isinstance(w, list) or len(w) != len(args["values"])
+                or any(_number(x, f"{where}.weights") < 0 for x in w) or sum(w) <= 0):
+            raise ConfigError(f"{where}.weights must be {len(args['values'])} non-negative numbers, not all 0")
+    d = Dist(name, kind, args, categories)
+    if categories is not None:
+        bad = [v for v in d.values if v not in categories]
+        if bad:
+            raise ConfigError(f"{where}: {bad} not among {list(categories)}")
+        return d
+    for k in ("value", "low", "high", "mean", "std"):
+        if k in args:
+            _number(args[k], f"{where}.{k}")
+    if kind in ("choice", "grid") and "values" in args:
+        for v in args["values"]:
+            _number(v, f"{where}.values")
+    if kind == "grid" and "num" in args and (not isinstance(args["num"], int) or args["num"] < 1):
+        raise ConfigError(f"{where}.num must be a positive integer")
+    if "low" in args and "high" in args and not args["low"] < args["high"]:
+        raise ConfigError(f"{where}: low = {args['low']} must be < high = {args['high']}")
+    if kind == "loguniform" and args["low"] <= 0:
+        raise ConfigError(f"{where}: loguniform needs low > 0")
+    if kind == "normal" and args["std"] <= 0:
+        raise ConfigError(f"{where}.std must be > 0")
+    lo, hi = d.support()
+    if lo < interval[0] or hi > interval[1]:
+        raise ConfigError(f"{where} ranges over [{lo}, {hi}], outside its allowed interval "
+                          f"[{interval[0]}, {interval[1]}]" + (" (give a normal low/high bounds)" if kind == "normal"
+                                                                  else ""))
+    return d
+
+
+def _gain_dists(table: dict) -> list[Dist]:
+    out = []
+    _check_keys(table, GAIN_GROUPS, "vary.gains.")
+    for g, sub in table.items():
+        _check_keys(sub, GAIN_FIELDS, f"vary.gains.{g}.")
+        for f, leaf in sub.items():
+            chans = AXES if f == "c" else CHANNELS
+            if isinstance(leaf, dict) and "dist" not in leaf:  # per channel: k1.z = {...}
+                _check_keys(leaf, chans, f"vary.gains.{g}.{f}.")
+                out += [_dist(f"gains.{g}.{f}.{c}", v, (0.0, INF), None) for c, v in leaf.items()]
+            else:
+                out.append(_dist(f"gains.{g}.{f}", leaf, (0.0, INF), None))
+    return out
+
+
+def _vary(table: dict, horizon: float) -> tuple[list[Dist], int]:
+    _check_keys(table, {"fault", "load", "noise", "p0_offset", "gains"}, "vary.")
+    dists: list[Dist] = []
+    faults = table.get("fault", [])
+    faults = [faults] if isinstance(faults, dict) else faults
+    if not isinstance(faults, list):
+        raise ConfigError("vary.fault must be a table or an array of tables ([[vary.fault]])")
+    for n, ft in enumerate(faults):
+        _check_keys(ft, FAULT_FIELDS, f"vary.fault[{n}].")
+        if "channel" not in ft:
+            raise ConfigError(f"vary.fault[{n}].channel is required")
+        ft = {"kind": "step", **ft}
+        for k, leaf in ft.items():
+            interval, cats = FAULT_FIELDS[k]
+            if k == "t0":
+                interval = (0.0, horizon)
+            dists.append(_dist(f"fault{n}.{k}", leaf, interval, cats))
+        kinds = dists[-len(ft)].values  # "kind" is the entry's first key
+        for kind, need in (("sine", ("amp", "omega")), ("ramp", ("duration",))):
+            missing = [k for k in need if k not in ft]
+            if kind in kinds and missing:
+                raise ConfigError(f"vary.fault[{n}] can be a {kind}: give {', '.join(missing)}")
+        if "t0" not in ft:
+            raise ConfigError(f"vary.fault[{n}].t0 (onset) is required")
+    if "load" in table:
+        _check_keys(table["load"], LOAD_FIELDS, "vary.load.")
+        for k, leaf in table["load"].items():
+            interval, cats = LOAD_FIELDS[k]
+            dists.append(_dist(f"load.{k}", leaf, interval, cats))
+    if "noise" in table:
+        dists.append(_dist("noise", table["noise"], (0.0, INF), None))
+    if "p0_offset" in table:
+        _check_keys(table["p0_offset"], AXES, "vary.p0_offset.")
+        dists += [_dist(f"p0_offset.{a}", v, (-INF, INF), None) for a, v in table["p0_offset"].items()]
+    if "gains" in table:
+        dists += _gain_dists(table["gains"])
+    return dists, len(faults)
+
+
+CAMPAIGN_KEYS = {"name", "scenario", "runs", "seed", "controllers", "repeats"}
+
+
+def from_dict(d: dict, runs: int | None = None, controllers: list[str] | None = None) -> CampaignSpec:
+    """Parse and validate a campaign table; ``runs`` and ``controllers`` override the file's."""
+    _check_keys(d, {"campaign", "sim", "vary"}, "")
+    c = d.get("campaign", {})
+    _check_keys(c, CAMPAIGN_KEYS, "campaign.")
+    scen = c.get("scenario", "paper")
+    if scen not in SCENARIOS:
+        raise ConfigError(f"campaign.scenario = {scen!r}; known: {sorted(SCENARIOS)}")
+    ctrls = controllers or c.get("controllers", ["anftsmc"])
+    ctrls = [ctrls] if isinstance(ctrls, str) else ctrls
+    if not ctrls or any(x not in CONTROLLERS for x in ctrls) or len(set(ctrls)) != len(ctrls):
+        raise ConfigError(f"campaign.controllers = {ctrls!r}; expected distinct names from {list(CONTROLLERS)}")
+    seed = c.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise ConfigError(f"campaign.seed = {seed!r} must be a non-negative integer")
+    sim = _sim_config(d.get("sim", {}), None)
+    if "log_every" not in d.get("sim", {}):
+        sim = dataclasses.replace(sim, log_every=20)
+    validate_config(sim)
+    dists, n_faults = _vary(d.get("vary", {}), sim.horizon)
+    cells = int(np.prod([len(x.values) for x in dists if x.kind == "grid"])) if dists else 1
+    repeats = c.get("repeats", 1)
+    if not isinstance(repeats, int) or repeats < 1:
+        raise ConfigError(f"campaign.repeats = {repeats!r} must be a positive integer")
+    n = runs if runs is not None else c.get("runs", cells * repeats)
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+        raise ConfigError(f"runs = {n!r} must be a positive integer")
+    sim_raw = {k: v for k, v in dataclasses.asdict(sim).items() if k != "controller"}
+    raw = {"campaign": {**c, "runs": n, "controllers": list(ctrls), "seed": seed, "scenario": scen},
+           "sim": sim_raw, "vary": d.get("vary", {})}
+    return CampaignSpec(name=str(c.get("name", "campaign")), scenario=scen, runs=n, seed=seed,
+                        controllers=tuple(ctrls), sim=sim, dists=tuple(dists), n_faults=n_faults, raw=raw)
+
+
+def load(path: str, runs: int | None = None, controllers: list[str] | None = None) -> CampaignSpec:
+    try:
+        with open(path, "rb") as f:
+            d = tomllib.load(f)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{path}: not valid TOML: {e}") from e
+    return from_dict(d, runs, controllers)
+
+
+DEFAULT = os.path.join(os.path.dirname(__file__), "default.toml")  # ``quadftc campaign`` with no config
