@@ -98,10 +98,13 @@ def cmd_simulate(args) -> int:
 
 
 def _use_host_devices(n: int | None) -> None:
-    """Split the CPU into n XLA host devices (default: one per core) before JAX starts its backend."""
+    """Split the CPU into n XLA host devices (default: one per core) if JAX has not started its
+    backend yet (in a process that already ran JAX, e.g. a notebook, its devices stay as they are)."""
     import jax
+    from jax._src import xla_bridge
 
-    jax.config.update("jax_num_cpu_devices", n or os.cpu_count() or 1)
+    if not xla_bridge.backends_are_initialized():
+        jax.config.update("jax_num_cpu_devices", n or os.cpu_count() or 1)
 
 
 def cmd_campaign(args) -> int:

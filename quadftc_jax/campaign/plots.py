@@ -23,7 +23,8 @@ def _rate(succ: np.ndarray) -> tuple[float, float, float]:
 
 
 def success_vs(cols: dict, q: str, controllers, path):
-    """Success rate with Wilson 95 % bars against one sampled quantity (binned if continuous)."""
+    """Success (solid) and survival (dotted) rates with Wilson 95 % bars against one sampled
+    quantity (binned at its quantiles if continuous)."""
     x = cols[q]
     fig, ax = plt.subplots(figsize=(6, 3.4))
     if x.dtype.kind in "UO":
@@ -41,12 +42,13 @@ def success_vs(cols: dict, q: str, controllers, path):
         labels = None
     for c in controllers:
         sel = cols["controller"] == c
-        r = np.array([_rate(cols["success"][sel & g] > 0) for g in groups])
-        ax.errorbar(centers, r[:, 0], yerr=[r[:, 0] - r[:, 1], r[:, 2] - r[:, 0]], marker="o", capsize=3,
-                    color=COLORS.get(c), label=NAMES.get(c, c))
+        for col, ls, what in (("success", "-", "success"), ("survived", ":", "survival")):
+            r = np.array([_rate(cols[col][sel & g] > 0) for g in groups])
+            ax.errorbar(centers, r[:, 0], yerr=[r[:, 0] - r[:, 1], r[:, 2] - r[:, 0]], marker="o", capsize=3,
+                        ls=ls, color=COLORS.get(c), label=f"{NAMES.get(c, c)}: {what}")
     if labels is not None:
         ax.set_xticks(centers, labels)
-    ax.set(xlabel=q, ylabel="success rate", ylim=(-0.03, 1.03), title=f"Success vs {q} (Wilson 95 %)")
+    ax.set(xlabel=q, ylabel="rate", ylim=(-0.03, 1.03), title=f"Success / survival vs {q} (Wilson 95 %)")
     ax.legend(fontsize=8)
     return _save(fig, path)
 

@@ -4,7 +4,9 @@
     DIR/manifest.json      normalised config + digest, versions, chunk size, executor, devices
     DIR/chunks/<controller>/c<k>.npz   metrics of chunk k, written to a temp file then renamed
     DIR/runs.csv           one row per (run, controller): sampled quantities, metrics, success
-    DIR/summary.json       per controller: success rate + Wilson 95 % interval, crash reasons,
+    DIR/summary.json       per controller: success rate (no crash: finite, tilt < 75 deg, inside the
+                           PPF funnel) and survival rate (finite, tilt < 75 deg: the funnel may be
+                           left), each with a Wilson 95 % interval, crash reasons,
                            percentiles, worst runs; paired outcome counts between controllers
 """
 
@@ -78,7 +80,9 @@ def _nanmax(a, axis):
 
 def flatten(m: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """Metric arrays -> named (B,) columns, headline columns first."""
+    reason = np.asarray(m["crash_reason"])
     cols = {"success": ~m["crash"].astype(bool),
+            "survived": (reason != CRASH_REASONS.index("nonfinite")) & (reason != CRASH_REASONS.index("tilt")),
             "crash_reason": np.asarray(CRASH_REASONS, dtype=object)[m["crash_reason"]],
             "ppf_ratio_max": _nanmax(m["ppf_ratio"], 1),
             "rms_pos_norm": np.sqrt(np.sum(np.asarray(m["rms_pos"], np.float64) ** 2, axis=1)),
@@ -181,7 +185,7 @@ def worst_runs(cols: dict, controller: str, n: int) -> np.ndarray:
 def summarise(cols: dict, spec: CampaignSpec, quantities: list[str], n_worst: int = 10) -> dict:
     """summary.json: per controller success rate (Wilson 95 %), crash reasons, metric percentiles,
     worst runs; with two controllers, paired outcome counts on the same scenarios."""
-    skip = {"run", "controller", "success", "crash_reason", "cell", *quantities}
+    skip = {"run", "controller", "success", "survived", "crash_reason", "cell", *quantities}
     metric_cols = [k for k in cols if k not in skip]
     out = {"name": spec.name, "runs": spec.runs, "controllers": {}}
     for c in spec.controllers:
@@ -189,10 +193,12 @@ def summarise(cols: dict, spec: CampaignSpec, quantities: list[str], n_worst: in
         succ = cols["success"][sel].astype(bool)
         ok = int(succ.sum())
         lo, hi = wilson(ok, int(sel.sum()))
+        alive = int(cols["survived"][sel].astype(bool).sum())
         reasons = cols["crash_reason"][sel]
         keep = ("run", "success", "crash_reason", *HEADLINE, *quantities)
         out["controllers"][c] = {
             "runs": int(sel.sum()), "successes": ok, "success_rate": ok / int(sel.sum()), "wilson95": [lo, hi],
+            "survival_rate": alive / int(sel.sum()), "survival_wilson95": list(wilson(alive, int(sel.sum()))),
             "crash_reasons": {r: int(np.sum(reasons == r)) for r in CRASH_REASONS[1:]},
             "metrics": {k: percentiles(cols[k][sel]) for k in metric_cols},
             "worst": [{k: _json(cols[k][i]) for k in keep} for i in worst_runs(cols, c, n_worst)]}

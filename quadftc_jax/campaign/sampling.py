@@ -1,7 +1,7 @@
 """Seeded sampling of per-run quantities and the batched pytrees they define.
 
 Run i's draws depend only on (campaign seed, i, quantity name): every quantity gets the key
-fold_in(fold_in(key(seed), crc32(name)), i), so chunking, device count and executor cannot change
+fold_in(fold_in(key(seed), crc32(name)), i) (threefry), so chunking, device count and executor cannot change
 them, and adding a quantity leaves the others' draws alone. Grid quantities take run i's cell
 i mod n_cells (first grid leaf slowest).
 """
@@ -26,31 +26,43 @@ from .spec import AXES, CampaignSpec, Dist
 FAULT_DEFAULTS = {"amp": 0.0, "omega": 0.0, "phase": 0.0, "duration": 1.0}
 
 
-def _qkey(seed: int, name: str):
-    return jax.random.fold_in(jax.random.key(seed), zlib.crc32(name.encode()) & 0x7FFFFFFF)
+def _qid(name: str) -> int:
+    return zlib.crc32(name.encode()) & 0x7FFFFFFF
+
+
+@jax.jit
+def _keys(seed, qid, idx):
+    base = jax.random.fold_in(jax.random.key(seed), qid)
+    return jax.vmap(lambda i: jax.random.fold_in(base, i))(idx)
+
+
+@jax.jit
+def _uniform(seed, qid, idx):
+    return jax.vmap(jax.random.uniform)(_keys(seed, qid, idx))
+
+
+@jax.jit
+def _truncated_normal(seed, qid, idx, lo, hi):
+    return jax.vmap(lambda k: jax.random.truncated_normal(k, lo, hi))(_keys(seed, qid, idx))
 
 
 def run_keys(spec: CampaignSpec, idx: np.ndarray):
     """(B,) disturbance keys of runs ``idx``: shared by every controller of the campaign."""
-    base = _qkey(spec.seed, "disturbance")
-    return jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.asarray(idx, jnp.uint32))
+    return _keys(spec.seed, _qid("disturbance"), jnp.asarray(idx, jnp.uint32))
 
 
 def _draw(d: Dist, seed: int, idx: np.ndarray) -> np.ndarray:
-    keys = jax.vmap(lambda i: jax.random.fold_in(_qkey(seed, d.name), i))(jnp.asarray(idx, jnp.uint32))
-    a = d.args
-    if d.kind == "choice":
-        vals = d.values
-        w = np.asarray(a.get("weights", np.ones(len(vals))), dtype=np.float32)
-        logits = jnp.log(jnp.asarray(w / w.sum()))
-        j = np.asarray(jax.vmap(lambda k: jax.random.categorical(k, logits))(keys))
-        return np.asarray(vals, dtype=object if d.categories else np.float64)[j]
+    a, qid, i = d.args, _qid(d.name), jnp.asarray(idx, jnp.uint32)
     if d.kind == "normal":
         lo = (a.get("low", -np.inf) - a["mean"]) / a["std"]
         hi = (a.get("high", np.inf) - a["mean"]) / a["std"]
-        z = np.asarray(jax.vmap(lambda k: jax.random.truncated_normal(k, lo, hi))(keys), dtype=np.float64)
+        z = np.asarray(_truncated_normal(seed, qid, i, lo, hi), dtype=np.float64)
         return np.clip(a["mean"] + a["std"] * z, a.get("low", -np.inf), a.get("high", np.inf))
-    u = np.asarray(jax.vmap(lambda k: jax.random.uniform(k))(keys), dtype=np.float64)
+    u = np.asarray(_uniform(seed, qid, i), dtype=np.float64)
+    if d.kind == "choice":  # inverse CDF of the (weighted) categorical
+        w = np.cumsum(np.asarray(a.get("weights", np.ones(len(d.values))), dtype=np.float64))
+        j = np.minimum(np.searchsorted(w / w[-1], u, side="right"), len(w) - 1)
+        return np.asarray(d.values, dtype=object if d.categories else np.float64)[j]
     if d.kind == "uniform":
         return a["low"] + (a["high"] - a["low"]) * u
     return np.exp(np.log(a["low"]) + (np.log(a["high"]) - np.log(a["low"])) * u)  # loguniform

@@ -110,16 +110,17 @@ def _number(v, where):
     return float(v)
 
 
-def _dist(name: str, leaf: Any, interval, categories) -> Dist:
-    """Parse one leaf (bare value or {dist = ...}) and check it against the quantity's domain."""
+def _dist(name: str, leaf: Any, interval, categories, where: str | None = None) -> Dist:
+    """Parse one leaf (bare value or {dist = ...}) and check it against the quantity's domain.
+    ``where``: its path in the config for messages (default ``vary.<name>``)."""
     if not isinstance(leaf, dict):
         leaf = {"dist": "fixed", "value": leaf}
+    where = where or f"vary.{name}"
     kind = leaf.get("dist")
     if kind not in DISTS:
-        raise ConfigError(f"vary.{name}.dist = {kind!r}; expected one of {sorted(DISTS)}")
-    _check_keys(leaf, {"dist", *DISTS[kind]}, f"vary.{name}.")
+        raise ConfigError(f"{where}.dist = {kind!r}; expected one of {sorted(DISTS)}")
+    _check_keys(leaf, {"dist", *DISTS[kind]}, f"{where}.")
     args = {k: v for k, v in leaf.items() if k != "dist"}
-    where = f"vary.{name}"
     if categories is not None and (kind not in ("fixed", "choice", "grid") or (kind == "grid" and "values" not in args)):
         raise ConfigError(f"{where} takes labels {list(categories)}: use a fixed value, choice or grid values")
     need = {"fixed": ("value",), "uniform": ("low", "high"), "loguniform": ("low", "high"),
@@ -160,7 +161,8 @@ def _dist(name: str, leaf: Any, interval, categories) -> Dist:
     lo, hi = d.support()
     if lo < interval[0] or hi > interval[1]:
         raise ConfigError(f"{where} ranges over [{lo}, {hi}], outside its allowed interval "
-                          f"[{interval[0]}, {interval[1]}]" + (" (give a normal low/high bounds)" if kind == "normal"
+                          f"[{interval[0]}, {interval[1]}]" + (" (onsets must fall within the horizon)"
+                                                               if name.endswith("t0") else "") + (" (give a normal low/high bounds)" if kind == "normal"
                                                                   else ""))
     return d
 
@@ -196,7 +198,7 @@ def _vary(table: dict, horizon: float) -> tuple[list[Dist], int]:
             interval, cats = FAULT_FIELDS[k]
             if k == "t0":
                 interval = (0.0, horizon)
-            dists.append(_dist(f"fault{n}.{k}", leaf, interval, cats))
+            dists.append(_dist(f"fault{n}.{k}", leaf, interval, cats, f"vary.fault[{n}].{k}"))
         kinds = dists[-len(ft)].values  # "kind" is the entry's first key
         for kind, need in (("sine", ("amp", "omega")), ("ramp", ("duration",))):
             missing = [k for k in need if k not in ft]
@@ -240,7 +242,10 @@ def from_dict(d: dict, runs: int | None = None, controllers: list[str] | None = 
     sim = _sim_config(d.get("sim", {}), None)
     if "log_every" not in d.get("sim", {}):
         sim = dataclasses.replace(sim, log_every=20)
-    validate_config(sim)
+    try:
+        validate_config(sim)
+    except ValueError as e:
+        raise ConfigError(f"sim: {e}") from e
     dists, n_faults = _vary(d.get("vary", {}), sim.horizon)
     cells = int(np.prod([len(x.values) for x in dists if x.kind == "grid"])) if dists else 1
     repeats = c.get("repeats", 1)

@@ -1,0 +1,97 @@
+"""End-to-end campaigns: chunk-size and device-count invariance, kill -9 then resume, refusals, CLI."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from quadftc_jax import campaign
+from quadftc_jax.cli import main
+from quadftc_jax.config import ConfigError
+
+CFG = """
+[campaign]
+name = "t"
+scenario = "nofault"
+runs = {runs}
+seed = 3
+controllers = ["anftsmc"]
+[sim]
+horizon = 0.4
+[vary]
+noise = {{ dist = "uniform", low = 0.0, high = 0.3 }}
+[[vary.fault]]
+channel = {{ dist = "choice", values = ["x", "z", "phi", "theta"] }}
+kind = {{ dist = "choice", values = ["step", "ramp"] }}
+severity = {{ dist = "uniform", low = 0.0, high = 0.9 }}
+t0 = {{ dist = "uniform", low = 0.05, high = 0.3 }}
+duration = 0.1
+"""
+RUNS = 40
+
+
+def _cli(*args):
+    env = {**os.environ, "PYTHONPATH": os.getcwd()}
+    return subprocess.Popen([sys.executable, "-m", "quadftc_jax.cli", "campaign", *args, "--quiet"], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+
+
+@pytest.fixture(scope="module")
+def cfg(tmp_path_factory):
+    p = tmp_path_factory.mktemp("cfg") / "c.toml"
+    p.write_text(CFG.format(runs=RUNS))
+    return str(p)
+
+
+@pytest.fixture(scope="module")
+def reference(cfg, tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("ref"))
+    s = campaign.run(campaign.load(cfg), out, config_path=cfg, chunk=8, progress=False)
+    with open(os.path.join(out, "runs.csv")) as f:
+        return out, f.read(), s
+
+
+def test_runs_csv_does_not_depend_on_chunk_size(cfg, reference, tmp_path):
+    campaign.run(campaign.load(cfg), str(tmp_path), config_path=cfg, chunk=6, progress=False)
+    assert (tmp_path / "runs.csv").read_text() == reference[1]
+    assert reference[1].count("\n") == RUNS + 1
+
+
+def test_kill_9_then_resume_on_two_devices_gives_identical_results(cfg, reference, tmp_path):
+    out = str(tmp_path / "killed")
+    p = _cli(cfg, "--out", out, "--chunk", "2", "--devices", "1")
+    chunks = os.path.join(out, "chunks", "anftsmc")
+    t0 = time.time()
+    while not (os.path.isdir(chunks) and os.listdir(chunks)) and p.poll() is None and time.time() - t0 < 300:
+        time.sleep(0.005)
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    n_done = len([f for f in os.listdir(chunks) if f.endswith(".npz")])
+    assert 0 < n_done < RUNS // 2, "the kill should land mid-campaign"
+    assert not os.path.exists(os.path.join(out, "runs.csv"))
+    r = _cli(cfg, "--out", out, "--resume", "--devices", "2")
+    log = r.communicate()[0].decode()
+    assert r.returncode == 0, log
+    with open(os.path.join(out, "runs.csv")) as f:
+        assert f.read() == reference[1]
+
+
+def test_a_changed_config_or_an_existing_folder_is_refused(cfg, reference):
+    out = reference[0]
+    with pytest.raises(ConfigError, match="holds a campaign already"):
+        campaign.run(campaign.load(cfg), out, config_path=cfg, progress=False)
+    with pytest.raises(ConfigError, match="config changed.*campaign"):
+        campaign.run(campaign.load(cfg, runs=RUNS + 1), out, config_path=cfg, resume=True, progress=False)
+
+
+def test_summary_and_plots_of_a_finished_campaign(reference, capsys):
+    out, _, s = reference
+    a = s["controllers"]["anftsmc"]
+    assert a["runs"] == RUNS and 0 <= a["wilson95"][0] <= a["success_rate"] <= a["wilson95"][1] <= 1
+    assert main(["plot", out]) == 0
+    printed = capsys.readouterr().out
+    assert "distributions.png" in printed and "success_vs_fault0.severity.png" in printed
+    assert main(["plot", os.path.dirname(out)]) == 2
