@@ -103,12 +103,17 @@ def ray(spec: CampaignSpec, gains: dict, chunk: int, tasks: list[Task], address:
     """Yield (task, metrics) as Ray tasks finish. ``address``: a running cluster (None: start one locally)."""
     import ray as ray_mod
 
-    if not ray_mod.is_initialized():
+    started = not ray_mod.is_initialized()
+    if started:
         ray_mod.init(address=address, include_dashboard=False, log_to_driver=False)
-    remote = ray_mod.remote(_ray_task)
-    pending = {remote.remote(spec.raw, gains, c, chunk_indices(spec.runs, chunk, k), chunk): (c, k)
-               for c, k in tasks}
-    while pending:
-        ready, _ = ray_mod.wait(list(pending), num_returns=1)
-        for ref in ready:
-            yield pending.pop(ref), ray_mod.get(ref)
+    try:
+        remote = ray_mod.remote(_ray_task)
+        pending = {remote.remote(spec.raw, gains, c, chunk_indices(spec.runs, chunk, k), chunk): (c, k)
+                   for c, k in tasks}
+        while pending:
+            ready, _ = ray_mod.wait(list(pending), num_returns=1)
+            for ref in ready:
+                yield pending.pop(ref), ray_mod.get(ref)
+    finally:
+        if started:
+            ray_mod.shutdown()

@@ -12,46 +12,13 @@ from quadftc_jax import campaign
 from quadftc_jax.cli import main
 from quadftc_jax.config import ConfigError
 
-CFG = """
-[campaign]
-name = "t"
-scenario = "nofault"
-runs = {runs}
-seed = 3
-controllers = ["anftsmc"]
-[sim]
-horizon = 0.4
-[vary]
-noise = {{ dist = "uniform", low = 0.0, high = 0.3 }}
-[[vary.fault]]
-channel = {{ dist = "choice", values = ["x", "z", "phi", "theta"] }}
-kind = {{ dist = "choice", values = ["step", "ramp"] }}
-severity = {{ dist = "uniform", low = 0.0, high = 0.9 }}
-t0 = {{ dist = "uniform", low = 0.05, high = 0.3 }}
-duration = 0.1
-"""
-RUNS = 40
+from .conftest import RUNS
 
 
 def _cli(*args):
     env = {**os.environ, "PYTHONPATH": os.getcwd()}
     return subprocess.Popen([sys.executable, "-m", "quadftc_jax.cli", "campaign", *args, "--quiet"], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-
-
-@pytest.fixture(scope="module")
-def cfg(tmp_path_factory):
-    p = tmp_path_factory.mktemp("cfg") / "c.toml"
-    p.write_text(CFG.format(runs=RUNS))
-    return str(p)
-
-
-@pytest.fixture(scope="module")
-def reference(cfg, tmp_path_factory):
-    out = str(tmp_path_factory.mktemp("ref"))
-    s = campaign.run(campaign.load(cfg), out, config_path=cfg, chunk=8, progress=False)
-    with open(os.path.join(out, "runs.csv")) as f:
-        return out, f.read(), s
 
 
 def test_runs_csv_does_not_depend_on_chunk_size(cfg, reference, tmp_path):
@@ -85,6 +52,11 @@ def test_a_changed_config_or_an_existing_folder_is_refused(cfg, reference):
         campaign.run(campaign.load(cfg), out, config_path=cfg, progress=False)
     with pytest.raises(ConfigError, match="config changed.*campaign"):
         campaign.run(campaign.load(cfg, runs=RUNS + 1), out, config_path=cfg, resume=True, progress=False)
+    bad = os.path.join(os.path.dirname(cfg), "gains.toml")
+    with open(bad, "w") as f:
+        f.write("[nftsm]\nbeta = 2.5\n")
+    with pytest.raises(ValueError, match="beta"):
+        campaign.run(campaign.load(cfg), out + "_g", config_path=cfg, gains_path=bad, progress=False)
 
 
 def test_summary_and_plots_of_a_finished_campaign(reference, capsys):
