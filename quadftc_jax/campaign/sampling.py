@@ -62,30 +62,32 @@ def _draw(d: Dist, seed: int, idx: np.ndarray) -> np.ndarray:
     if d.kind == "choice":  # inverse CDF of the (weighted) categorical
         w = np.cumsum(np.asarray(a.get("weights", np.ones(len(d.values))), dtype=np.float64))
         j = np.minimum(np.searchsorted(w / w[-1], u, side="right"), len(w) - 1)
-        return np.asarray(d.values, dtype=object if d.categories else np.float64)[j]
+        return _values(d, d.values)[j]
     if d.kind == "uniform":
         return a["low"] + (a["high"] - a["low"]) * u
     return np.exp(np.log(a["low"]) + (np.log(a["high"]) - np.log(a["low"])) * u)  # loguniform
+
+
+def _values(d: Dist, vals) -> np.ndarray:
+    return np.asarray(vals, dtype=object if d.categories else np.float64)
 
 
 def sample(spec: CampaignSpec, idx) -> dict[str, np.ndarray]:
     """{quantity name: (B,) values} for runs ``idx`` (labels as str arrays), plus ``cell`` for grids."""
     idx = np.asarray(idx, dtype=np.int64)
     table: dict[str, np.ndarray] = {}
-    cell = idx % spec.n_cells
-    stride = spec.n_cells
-    for d in spec.grid:
-        stride //= len(d.values)
-        table[d.name] = np.asarray(d.values, dtype=object if d.categories else np.float64)[(cell // stride)
-                                                                                        % len(d.values)]
+    cell, stride = idx % spec.n_cells, spec.n_cells
     for d in spec.dists:
-        if d.kind == "fixed":
-            table[d.name] = np.full(idx.shape, d.values[0], dtype=object if d.categories else np.float64)
-        elif d.kind != "grid":
+        if d.kind == "grid":
+            stride //= len(d.values)
+            table[d.name] = _values(d, d.values)[(cell // stride) % len(d.values)]
+        elif d.kind == "fixed":
+            table[d.name] = np.repeat(_values(d, d.values), len(idx))
+        else:
             table[d.name] = _draw(d, spec.seed, idx)
     if spec.grid:
         table["cell"] = cell
-    return {d.name: table[d.name] for d in spec.dists} | ({"cell": cell} if spec.grid else {})
+    return table
 
 
 def _broadcast(tree, n: int):

@@ -68,3 +68,19 @@ def test_grid_is_full_factorial_and_runs_default_to_cells_times_repeats():
     assert len(cells) == 8
     assert list(t["fault0.channel"][:8]) == ["x"] * 4 + ["z"] * 4  # first grid leaf slowest
     np.testing.assert_array_equal(t["cell"], np.arange(24) % 8)
+
+
+def test_readme_campaign_example_and_shipped_sweeps_parse():
+    import tomllib
+
+    from quadftc_jax.campaign import load
+    from quadftc_jax.campaign.spec import DEFAULT
+
+    with open("README.md") as f:
+        text = f.read()
+    block = text.split("```toml\n", 1)[1].split("```", 1)[0]
+    s = from_dict(tomllib.loads(block))
+    assert s.runs == 10000 and s.n_cells == 3 and "gains.nftsm.k1.z" in [d.name for d in s.dists]
+    for f in ("sweeps/faults_mc.toml", "sweeps/grid_severity_onset.toml", DEFAULT):
+        assert load(f).runs > 0
+    assert load("sweeps/grid_severity_onset.toml").runs == 7 * 5 * 4
