@@ -121,15 +121,17 @@ def cmd_campaign(args) -> int:
                          executor=args.executor, devices=args.devices, chunk=args.chunk, address=args.address,
                          n_trajectories=args.save_trajectories, progress=not args.quiet)
     except KeyboardInterrupt:
-        print(f"quadftc: interrupted; finished chunks are kept in {out}: rerun with --resume", file=sys.stderr)
-        return 130
-    print(f"{'controller':10s} {'runs':>7s} {'success':>8s} {'wilson95':>15s} {'ppf p50/max':>13s} "
+        print(f"quadftc: interrupted; finished chunks are kept in {out}: rerun with --resume", file=sys.stderr,
+              flush=True)
+        os._exit(130)  # worker threads may be inside XLA: leave without unwinding them
+    print(f"{'controller':10s} {'runs':>7s} {'success':>8s} {'wilson95':>15s} {'survival':>9s} {'ppf p50/max':>13s} "
           f"{'rms_pos p50 [m]':>16s}  crashes (nonfinite/tilt/ppf)")
     for c, r in s["controllers"].items():
         m = r["metrics"]
         lo, hi = r["wilson95"]
         cr = r["crash_reasons"]
         print(f"{c:10s} {r['runs']:7d} {r['success_rate']:8.3f} {f'[{lo:.3f}, {hi:.3f}]':>15s} "
+              f"{r['survival_rate']:9.3f} "
               f"{m['ppf_ratio_max'].get('p50', float('nan')):6.3f}/{m['ppf_ratio_max'].get('max', float('nan')):<6.3f} "
               f"{m['rms_pos_norm'].get('p50', float('nan')):16.4f}  {cr['nonfinite']}/{cr['tilt']}/{cr['ppf']}")
     if "paired" in s:

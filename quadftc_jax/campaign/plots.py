@@ -44,7 +44,7 @@ def success_vs(cols: dict, q: str, controllers, path):
         sel = cols["controller"] == c
         for col, ls, what in (("success", "-", "success"), ("survived", ":", "survival")):
             r = np.array([_rate(cols[col][sel & g] > 0) for g in groups])
-            ax.errorbar(centers, r[:, 0], yerr=[r[:, 0] - r[:, 1], r[:, 2] - r[:, 0]], marker="o", capsize=3,
+            ax.errorbar(centers, r[:, 0], yerr=np.clip([r[:, 0] - r[:, 1], r[:, 2] - r[:, 0]], 0, None), marker="o", capsize=3,
                         ls=ls, color=COLORS.get(c), label=f"{NAMES.get(c, c)}: {what}")
     if labels is not None:
         ax.set_xticks(centers, labels)
