@@ -56,6 +56,9 @@ class Metrics(NamedTuple):
     crash: jnp.ndarray  # () bool
     crash_reason: jnp.ndarray  # () int index into CRASH_REASONS
     crash_time: jnp.ndarray  # () time of the earliest failure (NaN if none) [s]
+    monitor_est_err: jnp.ndarray  # (6,) fault_est_err of the passive monitor's sigma_mon (NaN: no monitor)
+    monitor_est_err_max: jnp.ndarray  # (6,) fault_est_err_max of the same
+    sat_frac: jnp.ndarray  # () fraction of the alive logged samples whose motor demand leaves [0, f_max]
 
 
 def event_times(scen: Scenario, horizon: float):
@@ -77,9 +80,19 @@ def _last_exceed(t, bad, mask, t0, dt_log):
     return jnp.where(jnp.isfinite(end) & (last < end), settled, jnp.nan)
 
 
-def compute(rec: Record, scen: Scenario, ppf: PPF, horizon: float, has_estimator: bool = True) -> Metrics:
-    """Metrics of one run (jittable; horizon and has_estimator static). ``rec`` stacked over time,
-    as returned by ``rollout``. Without an estimator the fault-estimation fields are NaN."""
+def _est_err(err, t, t_f):
+    """Mean and max of err (T, 6) over t >= t_f + FAULT_EST_DELAY per channel (NaN: no sample)."""
+    after = t[:, None] >= (t_f + FAULT_EST_DELAY)[None, :]
+    n_after = jnp.sum(after, 0)
+    fe_mean = jnp.where(n_after > 0, jnp.sum(jnp.where(after, err, 0.0), 0) / jnp.maximum(n_after, 1), jnp.nan)
+    fe_max = jnp.where(n_after > 0, jnp.max(jnp.where(after, err, 0.0), 0), jnp.nan)
+    return fe_mean, fe_max
+
+
+def compute(rec: Record, scen: Scenario, ppf: PPF, horizon: float, has_estimator: bool = True,
+            has_monitor: bool = False) -> Metrics:
+    """Metrics of one run (jittable; horizon, has_estimator and has_monitor static). ``rec`` stacked over
+    time, as returned by ``rollout``. Without an estimator (monitor) its fault-estimation fields are NaN."""
     t = rec.t
     dt_log = t[1] - t[0]
     ev = event_times(scen, horizon)
@@ -120,14 +133,16 @@ def compute(rec: Record, scen: Scenario, ppf: PPF, horizon: float, has_estimator
 
     err = jnp.abs(rec.sigma_hat - rec.sigma)
     t_f = ev[1:]
-    after = t[:, None] >= (t_f + FAULT_EST_DELAY)[None, :]
-    n_after = jnp.sum(after, 0)
-    fe_mean = jnp.where(n_after > 0, jnp.sum(jnp.where(after, err, 0.0), 0) / jnp.maximum(n_after, 1), nan)
-    fe_max = jnp.where(n_after > 0, jnp.max(jnp.where(after, err, 0.0), 0), nan)
+    fe_mean, fe_max = _est_err(err, t, t_f)
     since = t[:, None] >= t_f[None, :]
     fe_time = jax.vmap(lambda b, m, t0: _last_exceed(t, b, m, t0, dt_log), (1, 1, 0))(err > SIGMA_TOL, since, t_f)
     no_est = jnp.isnan(t_f) | (not has_estimator)
     fe_mean, fe_max, fe_time = (jnp.where(no_est, nan, v) for v in (fe_mean, fe_max, fe_time))
+    if has_monitor and rec.sigma_mon is not None:
+        mon_mean, mon_max = _est_err(jnp.abs(rec.sigma_mon - rec.sigma), t, t_f)
+        mon_mean, mon_max = (jnp.where(jnp.isnan(t_f), nan, v) for v in (mon_mean, mon_max))
+    else:
+        mon_mean = mon_max = jnp.full(6, nan, t.dtype)
 
     alive = rec.alive
     live = alive[:, None]
@@ -138,6 +153,8 @@ def compute(rec: Record, scen: Scenario, ppf: PPF, horizon: float, has_estimator
     both = alive[1:] & alive[:-1]  # no spurious jump at the sample where a run died
     chatter_thrust = jnp.sum(jnp.where(both, jnp.abs(jnp.diff(Uz)), 0.0))
     chatter_torque = jnp.sum(jnp.where(both[:, None], jnp.abs(jnp.diff(U_R, axis=0)), 0.0))
+
+    sat_frac = nan if rec.sat is None else jnp.sum(alive & rec.sat) / jnp.maximum(jnp.sum(alive), 1)
 
     tilt_bad = jnp.max(jnp.abs(rec.att[:, :2]), 1) > TILT_LIMIT
     ppf_bad = jnp.max(r, 1) >= 1.0
@@ -156,13 +173,14 @@ def compute(rec: Record, scen: Scenario, ppf: PPF, horizon: float, has_estimator
                    fault_est_err_max=fe_max, fault_est_time=fe_time, effort_thrust=effort_thrust,
                    effort_torque=effort_torque, max_U_R=jnp.max(jnp.abs(U_R), 0), max_Uz=jnp.max(Uz),
                    chatter_thrust=chatter_thrust, chatter_torque=chatter_torque, crash=reason > 0,
-                   crash_reason=reason, crash_time=jnp.where(reason > 0, t_crash, nan))
+                   crash_reason=reason, crash_time=jnp.where(reason > 0, t_crash, nan),
+                   monitor_est_err=mon_mean, monitor_est_err_max=mon_max, sat_frac=sat_frac)
 
 
 EVENT_LABELS = ("load",) + tuple(f"fault_{c}" for c in CHANNELS)
 
 
-_compute_jit = jax.jit(compute, static_argnums=(3, 4))
+_compute_jit = jax.jit(compute, static_argnums=(3, 4, 5))
 
 
 def run_metrics(rec: Record, scen: Scenario, ppf: PPF, cfg: SimConfig) -> Metrics:
@@ -170,8 +188,8 @@ def run_metrics(rec: Record, scen: Scenario, ppf: PPF, cfg: SimConfig) -> Metric
     dtype = cfg.jnp_dtype
     has_est = cfg.controller == "anftsmc" and cfg.estimator != "none"
     with jax.enable_x64(cfg.dtype == "float64"):
-        out = _compute_jit(Record(*map(jnp.asarray, rec)), cast_floats(scen, dtype),
-                           cast_floats(ppf, dtype), float(cfg.horizon), has_est)
+        out = _compute_jit(Record(*(None if a is None else jnp.asarray(a) for a in rec)), cast_floats(scen, dtype),
+                           cast_floats(ppf, dtype), float(cfg.horizon), has_est, cfg.monitor != "none")
         return Metrics(*(np.asarray(a) for a in out))
 
 

@@ -7,6 +7,7 @@ DERIVATION.md (tags [Dn] refer to its §12).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -120,14 +121,50 @@ class ObserverParams:
 
 
 @pytree_dataclass
+class TSEKFParams:
+    """Two-stage EKF of sigma (estimation/tsekf.py). Per-step covariances are diagonal:
+    Q_x = q_x dt^2 (an acceleration held over a step, like the simulated d), Q_sigma = q_sigma dt, R = r."""
+
+    q_x: Any  # (6,) acceleration noise variance of V, Omega [(m/s^2)^2, (rad/s^2)^2]
+    q_sigma: Any  # (6,) random-walk intensity of sigma [1/s]
+    r: Any  # (6,) measurement noise variance of V, Omega [(m/s)^2, (rad/s)^2]
+    p0_x: Any  # (6,) initial variance of the X2 estimate
+    p0_sigma: Any  # (6,) initial variance of sigma (sigma-hat(0) = 1)
+
+    @staticmethod
+    def paper() -> TSEKFParams:
+        return TSEKFParams(q_x=np.full(6, 0.1**2 / 3.0), q_sigma=np.full(6, 0.1),
+                           r=np.full(6, 1e-6), p0_x=np.full(6, 1e-6), p0_sigma=np.full(6, 0.1))
+
+
+@pytree_dataclass
+class Actuators:
+    """Four motors (model/actuators.py, eq 1). The paper gives no l, b or motor data (DERIVATION D4); these
+    are values chosen here for its 2 kg (4 kg at take-off) Qdrone-class vehicle: a 0.2 m arm (a ~0.4 m
+    frame), a rotor torque/thrust ratio of 0.016 m (typical of 9-10 inch propellers) and 20 N per motor
+    (thrust/weight 2 at take-off), motor time constant 30 ms."""
+
+    l: Any  # () arm length [m]
+    b: Any  # () yaw torque per newton of rotor thrust [m]
+    f_max: Any  # () maximum thrust of one motor [N]
+    tau: Any  # () first-order motor time constant [s] (used with SimConfig.motor_lag)
+
+    @staticmethod
+    def paper() -> Actuators:
+        return Actuators(l=0.2, b=0.016, f_max=20.0, tau=0.03)
+
+
+@pytree_dataclass
 class Params:
-    """Everything numeric that is not the scenario: airframe, funnel, both controllers, observer."""
+    """Everything numeric that is not the scenario: airframe, funnel, both controllers, estimators, motors."""
 
     vehicle: Vehicle
     ppf: PPF
     nftsm: NFTSMGains
     asmc: ASMCGains
     observer: ObserverParams
+    tsekf: TSEKFParams = dataclasses.field(default_factory=TSEKFParams.paper)
+    actuators: Actuators = dataclasses.field(default_factory=Actuators.paper)
 
     @staticmethod
     def paper() -> Params:
@@ -139,7 +176,10 @@ CONTROLLERS = ("anftsmc", "asmc")
 SIGNS = ("tanh", "exact")
 OBSERVER_MODELS = ("true", "adaptive")
 PLANTS = ("coupled", "decoupled")
-ESTIMATORS = ("rbf", "none")
+ESTIMATORS = ("rbf", "tsekf", "none")
+MONITORS = ("none", "rbf", "tsekf")
+TSEKF_MODELS = ("nominal", "true")
+ACTUATORS = ("virtual", "motors")
 DTYPES = ("float32", "float64")
 
 
@@ -152,7 +192,11 @@ class SimConfig:
     log_every: int = static(10)  # record every k-th step
     controller: str = static("anftsmc")  # "anftsmc" | "asmc"
     sign: str = static("tanh")  # "tanh" (boundary layer, §10) | "exact"
-    estimator: str = static("rbf")  # ANFTSMC's fault estimator: "rbf" | "none" (sigma-hat = 1)
+    estimator: str = static("rbf")  # ANFTSMC's fault estimator: "rbf" | "tsekf" | "none" (sigma-hat = 1)
+    monitor: str = static("none")  # a passive estimator, logged as Record.sigma_mon: "none" | "rbf" | "tsekf"
+    tsekf_model: str = static("nominal")  # m, J the TSEKF trusts: "nominal" (take-off) | "true"
+    actuators: str = static("virtual")  # "virtual" (the paper's channels) | "motors" (eq 1 mixer, limits)
+    motor_lag: bool = static(False)  # first-order motor lag (actuators = "motors" only)
     observer_model: str = static("true")  # m, J used by the observer: "true" | "adaptive" (§8)
     plant: str = static("coupled")  # "coupled" | "decoupled" (U1..U3 act directly, §11.1)
     yaw_source: str = static("measured")  # psi used by the extraction (§6): "measured" | "desired"
@@ -180,6 +224,7 @@ MAX_DT = 5e-3  # largest dt accepted: the paper run at 5 ms matches 1 ms (tests/
 def validate_config(cfg: SimConfig) -> None:
     """Raise ValueError naming the field if the static config is invalid."""
     for name, allowed in (("controller", CONTROLLERS), ("sign", SIGNS), ("estimator", ESTIMATORS),
+                          ("monitor", MONITORS), ("tsekf_model", TSEKF_MODELS), ("actuators", ACTUATORS),
                           ("observer_model", OBSERVER_MODELS), ("plant", PLANTS),
                           ("yaw_source", ("measured", "desired")), ("dtype", DTYPES)):
         if getattr(cfg, name) not in allowed:
@@ -198,6 +243,15 @@ def validate_config(cfg: SimConfig) -> None:
         raise ValueError("config.filter_wn, filter_zeta must be > 0 with filter_wn*dt < 0.5")
     if not (0 < cfg.tilt_clip < math.pi / 2):
         raise ValueError("config.tilt_clip must be in (0, pi/2) rad")
+    if cfg.monitor != "none" and cfg.monitor == cfg.estimator and cfg.controller == "anftsmc":
+        raise ValueError(f"config.monitor = {cfg.monitor!r} is already the estimator; pick another or 'none'")
+    if cfg.actuators == "motors" and cfg.plant != "coupled":
+        raise ValueError("config.actuators = 'motors' needs config.plant = 'coupled' (the mixer makes U_z, U_R)")
+    uses_kf = cfg.monitor == "tsekf" or (cfg.controller == "anftsmc" and cfg.estimator == "tsekf")
+    if uses_kf and cfg.plant != "coupled":
+        raise ValueError("the TSEKF models the coupled plant (thrust along r3); it needs config.plant = 'coupled'")
+    if cfg.motor_lag and cfg.actuators != "motors":
+        raise ValueError("config.motor_lag = True needs config.actuators = 'motors'")
 
 
 def _check(cond, msg):
@@ -236,3 +290,9 @@ def validate_params(p: Params) -> None:
         _check(x > 0, f"observer.{name} = {x} must be > 0")
     sc = arr(o.sigma_clip)
     _check((sc[0] > 0) & (sc[1] > sc[0]), "observer.sigma_clip must satisfy 0 < low < high")
+    for name in ("q_x", "q_sigma", "r", "p0_x", "p0_sigma"):
+        x = arr(getattr(p.tsekf, name))
+        _check(x > 0, f"tsekf.{name} = {x} must be > 0")
+    for name in ("l", "b", "f_max", "tau"):
+        x = arr(getattr(p.actuators, name))
+        _check(x > 0, f"actuators.{name} = {x} must be > 0")

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
 
 from .model import faults as F
+from .model.actuators import N_MOTORS, no_motor_fault
 from .model.faults import Fault
 from .model.payload import Load, paper_load
 from .model.reference import Reference
@@ -23,6 +25,10 @@ class Scenario:
     noise: Any  # (6,) disturbance bound |d_i| <= noise_i [m/s^2, rad/s^2]; 0 = deterministic
     p0: Any  # (3,) initial position [m]
     v0: Any  # (3,) initial velocity [m/s]
+    motor_fault: Fault = dataclasses.field(default_factory=no_motor_fault)  # (4,) fields, one per motor;
+    #                    acts only with SimConfig.actuators = "motors"
+    sensor_noise: Any = dataclasses.field(default_factory=lambda: np.zeros(12))  # (12,) std of the TSEKF's
+    #                    measurement of x = (P, V, Theta, Omega) [m, m/s, rad, rad/s]
 
 
 PAPER_NOISE = 0.1
@@ -55,7 +61,15 @@ def nofault() -> Scenario:
     return _base(F.no_fault())
 
 
-SCENARIOS = {"paper": paper, "fdi": fdi, "track": track, "nofault": nofault}
+def paper_motor4() -> Scenario:
+    """The paper run with "40 % loss of the fourth actuator at 12 s" read literally: motor 4 (eq 1) keeps
+    60 % of its thrust from 12 s, in place of sigma4 (eq 40 load and eq 41 faults as in ``paper``).
+    Needs SimConfig(actuators="motors")."""
+    s = _base(F.eq41())
+    return replace(s, motor_fault=F.with_step(no_motor_fault(), 3, severity=0.4, t0=12.0))
+
+
+SCENARIOS = {"paper": paper, "fdi": fdi, "track": track, "nofault": nofault, "paper-motor4": paper_motor4}
 
 
 def get(name: str) -> Scenario:
@@ -79,28 +93,41 @@ def _require(ok, msg):
         raise ValueError(msg)
 
 
+def _validate_fault(f: Fault, where: str, names, n: int) -> None:
+    for name in ("kind", "t0", "severity", "amp", "omega", "phase", "duration"):
+        _require(np.shape(getattr(f, name)) == (n,), f"{where}.{name} must have shape ({n},)")
+    kinds = np.asarray(f.kind, dtype=float)
+    _require(np.isin(kinds, (0, 1, 2, 3)), f"{where}.kind = {kinds}; expected 0..3 (none, step, sine, ramp)")
+    for name in ("t0", "severity", "amp", "omega", "phase", "duration"):
+        x = np.asarray(getattr(f, name), dtype=float)
+        _require(np.isfinite(x), f"{where}.{name} = {x} must be finite")
+    sev = np.asarray(f.severity, dtype=float)
+    _require((sev >= 0) & (sev <= 1), f"{where}.severity = {sev} must be in [0, 1]")
+    active = kinds != 0
+    _require(np.asarray(f.t0, dtype=float)[active] >= 0, f"{where}.t0 must be >= 0")
+    _require(np.asarray(f.duration, dtype=float)[kinds == 3] > 0, f"{where}.duration must be > 0 for a ramp")
+    worst = 1.0 - sev - np.abs(np.asarray(f.amp, dtype=float)) * (kinds == 2)
+    if np.any(worst[active] < 0):
+        raise ValueError(f"{where} profile goes below zero effectiveness on "
+                         f"{[names[i] for i in np.nonzero(active & (worst < 0))[0]]}")
+
+
 def validate_scenario(s: Scenario) -> None:
     """Raise ValueError naming the field if the scenario is not physical (NaN is refused)."""
-    L, f = s.load, s.fault
+    L = s.load
     fam = np.asarray(L.family, dtype=float)
     _require(np.isin(fam, (0, 1, 2)), f"load.family = {L.family}; expected 0 (exp), 1 (step) or 2 (linear)")
     for name in ("rho0", "rho_end", "rate", "t0"):
         x = np.asarray(getattr(L, name), dtype=float)
         _require(np.isfinite(x) & (x >= 0), f"load.{name} = {x} must be finite and >= 0")
-    kinds = np.asarray(f.kind, dtype=float)
-    _require(np.isin(kinds, (0, 1, 2, 3)), f"fault.kind = {kinds}; expected 0..3 (none, step, sine, ramp)")
-    for name in ("t0", "severity", "amp", "omega", "phase", "duration"):
-        x = np.asarray(getattr(f, name), dtype=float)
-        _require(np.isfinite(x), f"fault.{name} = {x} must be finite")
-    sev = np.asarray(f.severity, dtype=float)
-    _require((sev >= 0) & (sev <= 1), f"fault.severity = {sev} must be in [0, 1]")
-    active = kinds != 0
-    _require(np.asarray(f.t0, dtype=float)[active] >= 0, "fault.t0 must be >= 0")
-    _require(np.asarray(f.duration, dtype=float)[kinds == 3] > 0, "fault.duration must be > 0 for a ramp")
-    worst = 1.0 - sev - np.abs(np.asarray(f.amp, dtype=float)) * (kinds == 2)
-    if np.any(worst[active] < 0):
-        raise ValueError(f"fault profile goes below zero effectiveness on channel(s) "
-                         f"{[F.CHANNELS[i] for i in np.nonzero(active & (worst < 0))[0]]}")
-    for name in ("p0", "v0", "noise"):
+    _validate_fault(s.fault, "fault", F.CHANNELS, 6)
+    _validate_fault(s.motor_fault, "motor_fault", [f"motor{i + 1}" for i in range(N_MOTORS)], N_MOTORS)
+    for name in ("p0", "v0", "noise", "sensor_noise"):
         _require(np.isfinite(np.asarray(getattr(s, name), dtype=float)), f"scenario.{name} must be finite")
     _require(np.asarray(s.noise, dtype=float) >= 0, "noise must be >= 0")
+    _require(np.shape(s.sensor_noise) == (12,), "scenario.sensor_noise must have shape (12,)")
+    _require(np.asarray(s.sensor_noise, dtype=float) >= 0, "scenario.sensor_noise must be >= 0")
+
+
+def motor_fault_active(s: Scenario) -> bool:
+    return bool(np.any(np.asarray(s.motor_fault.kind) != F.NONE))

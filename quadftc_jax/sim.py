@@ -17,26 +17,33 @@ from .control.extraction import command_filter_rhs, extract
 from .control.nftsm import attitude_law, position_law, sliding_terms, split_gains
 from .control.ppf import funnel, transform
 from .control.surrogate import SIGN_FUNCTIONS
+from .estimation import tsekf
 from .estimation.rbf_observer import estimates, observer_init, observer_rhs
+from .model import actuators as act
 from .model.disturbance import disturbance, noise_seed
 from .model.dynamics import inertia_ratios, mass_inertia, plant_rhs, thrust_axis
 from .model.faults import sigma_at
 from .model.payload import load_at
 from .model.reference import reference_at
+from .model.sensors import measure
 from .params import Params, SimConfig, validate_config, validate_params
 from .pytree import cast_floats
-from .scenarios import Scenario, paper, validate_scenario
+from .scenarios import Scenario, motor_fault_active, paper, validate_scenario
 
 DIVERGED = 1e6  # |plant state| above this counts as diverged
 
 
 class State(NamedTuple):
-    """Closed-loop state: four stacked arrays (few scan-carry leaves)."""
+    """Closed-loop state: a few stacked arrays (few scan-carry leaves); optional parts are None."""
 
     plant: jnp.ndarray  # (12,) P [m], V [m/s], Theta [rad], Omega [rad/s]
     filt: jnp.ndarray  # (4,) phi_c, theta_c [rad], their rates [rad/s]
     adapt: jnp.ndarray  # ANFTSMC (9,): m-hat (3,) [kg], J-hat (3,), T-hat (3,); ASMC (6,): k-hat
-    obs: jnp.ndarray | None  # (12, 6) RBFNN observer state, None without an observer
+    obs: jnp.ndarray | None  # (12, 6) RBFNN observer state, None without an RBF observer
+    kf: jnp.ndarray | None = None  # (20, 6) TSEKF state (discrete, not integrated), None without a TSEKF
+    motor: jnp.ndarray | None = None  # (4,) motor thrusts [N] with SimConfig.motor_lag, else None
+    u_int: jnp.ndarray | None = None  # (4,) integral of the sent (U_z, U_R) over the current step [N s, N m s]:
+    #                                   the TSEKF's input (reset every step), None without a TSEKF
 
 
 class Record(NamedTuple):
@@ -65,6 +72,10 @@ class Record(NamedTuple):
     d: jnp.ndarray  # (6,) true disturbance
     d_hat: jnp.ndarray  # (6,) disturbance estimate used by the controller
     alive: jnp.ndarray  # () bool, False once the state went non-finite (then frozen)
+    sigma_mon: jnp.ndarray = None  # (6,) raw estimate of the passive monitor (SimConfig.monitor; 1 without)
+    f_cmd: jnp.ndarray = None  # (4,) motor split of the commanded (U_z, U_R) by eq 1 [N] (any actuator mode)
+    f_motor: jnp.ndarray = None  # (4,) thrust each motor applies [N] (virtual actuators: = f_cmd)
+    sat: jnp.ndarray = None  # () bool: f_cmd outside [0, f_max] on some motor
 
 
 class Nominal(NamedTuple):
@@ -83,6 +94,7 @@ class Exo(NamedTuple):
     m_dot: jnp.ndarray  # () [kg/s]
     J_dot: jnp.ndarray  # (3,)
     sigma: jnp.ndarray  # (6,) true effectiveness
+    motor_eff: jnp.ndarray  # (4,) true effectiveness of the motors
     ref: tuple  # (p_d, v_d, a_d), each (3,)
     mu: tuple  # (mu, mu-dot, mu-ddot), each (3,)
 
@@ -90,8 +102,8 @@ class Exo(NamedTuple):
 def exogenous(params: Params, scen: Scenario, t, t_tol) -> Exo:
     """Payload, faults, reference and funnel at time t (events take effect from t0 - t_tol)."""
     m, J, m_dot, J_dot = mass_inertia(params.vehicle, *load_at(scen.load, t, t_tol))
-    return Exo(t, m, J, m_dot, J_dot, sigma_at(scen.fault, t, t_tol), reference_at(scen.reference, t),
-               funnel(params.ppf, t))
+    return Exo(t, m, J, m_dot, J_dot, sigma_at(scen.fault, t, t_tol), sigma_at(scen.motor_fault, t, t_tol),
+               reference_at(scen.reference, t), funnel(params.ppf, t))
 
 
 def _project(x, x_dot, lo, hi):
@@ -100,8 +112,25 @@ def _project(x, x_dot, lo, hi):
     return jnp.where(out, 0.0, x_dot)
 
 
-def derivative(state: State, exo: Exo, d, params: Params, scen: Scenario, nominal: Nominal, cfg: SimConfig):
-    """Closed-loop state derivative at the instant of ``exo`` with disturbance d (6,).
+def _actuate(Th, Uz, U_R, U, motor, exo: Exo, ap, cfg: SimConfig):
+    """Applied force (3,), torque (3,) and the virtual inputs the estimators see, (force (3,), U_R (3,), U_z ());
+    plus the motor demand f_cmd (4,), the applied motor thrusts (4,) and the saturation flag."""
+    f_cmd = act.unmix(jnp.concatenate([Uz[None], U_R]), ap)
+    sat = act.is_saturated(f_cmd, ap)
+    if cfg.actuators == "virtual":
+        force = thrust_axis(Th) * Uz if cfg.plant == "coupled" else U
+        return force, U_R, (force, U_R, Uz), f_cmd, f_cmd, sat
+    f_sent = act.saturate(f_cmd, ap)  # what the flight computer sends (and the estimators assume)
+    f_app = exo.motor_eff * (f_sent if motor is None else motor)
+    u_app, u_sent = act.mix(f_app, ap), act.mix(f_sent, ap)
+    r3 = thrust_axis(Th)
+    return r3 * u_app[0], u_app[1:], (r3 * u_sent[0], u_sent[1:], u_sent[0]), f_cmd, f_app, sat
+
+
+def derivative(state: State, exo: Exo, d, params: Params, scen: Scenario, nominal: Nominal, cfg: SimConfig,
+               sigma_kf=None):
+    """Closed-loop state derivative at the instant of ``exo`` with disturbance d (6,); ``sigma_kf`` (6,) is
+    the TSEKF's sigma-hat over this step (held; None without a TSEKF).
 
     Returns (State, Record)."""
     veh, ppf, op = params.vehicle, params.ppf, params.observer
@@ -121,12 +150,15 @@ def derivative(state: State, exo: Exo, d, params: Params, scen: Scenario, nomina
     rate_ref = jnp.stack([state.filt[2], state.filt[3], zero])
     ea, ea_dot = Th - att_ref, Om - rate_ref
 
+    est = estimates(state.obs, X2, op) if state.obs is not None else None
+    raw = {"rbf": None if est is None else est[0], "tsekf": sigma_kf, "none": None}
+    sigma_mon = jnp.ones(6, dtype) if raw[cfg.monitor] is None else raw[cfg.monitor]
+
     if cfg.controller == "anftsmc":
         m_hat, J_hat, T_hat = state.adapt[0:3], state.adapt[3:6], state.adapt[6:9]
-        if state.obs is not None:
-            est = estimates(state.obs, X2, op)
-            sig_raw, d_hat = est[0], est[1]
-            sigma_hat = jnp.clip(sig_raw, op.sigma_clip[0], op.sigma_clip[1])
+        if raw[cfg.estimator] is not None:
+            d_hat = est[1] if cfg.estimator == "rbf" else jnp.zeros(6, dtype)  # the TSEKF has no d-hat
+            sigma_hat = jnp.clip(raw[cfg.estimator], op.sigma_clip[0], op.sigma_clip[1])
         else:
             sigma_hat, d_hat = jnp.ones(6, dtype), jnp.zeros(6, dtype)
         g_pos, g_att = split_gains(params.nftsm)
@@ -164,19 +196,23 @@ def derivative(state: State, exo: Exo, d, params: Params, scen: Scenario, nomina
         S = jnp.concatenate([S_pos, S_att])
         adapt_dot = a.gamma * jnp.abs(S)
 
-    force = thrust_axis(Th) * Uz if cfg.plant == "coupled" else U
-    x_dot = plant_rhs(x, force, U_R, m, J, m_dot, J_dot, sigma, d, veh)
+    force, torque, (force_est, torque_est, Uz_est), f_cmd, f_motor, sat = _actuate(Th, Uz, U_R, U, state.motor, exo,
+                                                                            params.actuators, cfg)
+    x_dot = plant_rhs(x, force, torque, m, J, m_dot, J_dot, sigma, d, veh)
     if state.obs is not None:
         m_o, J_o = (m, J) if cfg.observer_model == "true" else (m_hat[2], J_hat)
-        obs_dot = observer_rhs(state.obs, X2, jnp.concatenate([force, U_R]), m_o, J_o, veh.k_drag,
+        obs_dot = observer_rhs(state.obs, X2, jnp.concatenate([force_est, torque_est]), m_o, J_o, veh.k_drag,
                                veh.g, op, est)
     else:
         obs_dot = None
+    motor_dot = None if state.motor is None else act.lag_rhs(state.motor, f_cmd, params.actuators)
+    u_int_dot = None if state.u_int is None else jnp.concatenate([Uz_est[None], torque_est])
     rec = Record(t=t, pos=P, vel=V, att=Th, omega=Om, e_pos=e, e_att=ea, att_ref=att_ref,
                  att_des=jnp.stack([phi_d, theta_d]), U=U, Uz=Uz, U_R=U_R, sigma=sigma,
                  sigma_hat=sigma_hat, m=m, m_hat=m_hat, J=J, J_hat=J_hat, mu=mu,
-                 S=S, d=d, d_hat=d_hat, alive=jnp.array(True))
-    return State(x_dot, filt_dot, adapt_dot, obs_dot), rec
+                 S=S, d=d, d_hat=d_hat, alive=jnp.array(True), sigma_mon=sigma_mon, f_cmd=f_cmd,
+                 f_motor=f_motor, sat=sat)
+    return State(x_dot, filt_dot, adapt_dot, obs_dot, None, motor_dot, u_int_dot), rec
 
 
 def nominal_of(params: Params, scen: Scenario) -> Nominal:
@@ -184,20 +220,35 @@ def nominal_of(params: Params, scen: Scenario) -> Nominal:
     return Nominal(m, J)
 
 
+def runs_estimator(cfg: SimConfig, name: str) -> bool:
+    """Whether estimator ``name`` ("rbf" | "tsekf") runs: it feeds ANFTSMC or is the monitor."""
+    return (cfg.controller == "anftsmc" and cfg.estimator == name) or cfg.monitor == name
+
+
 def initial_state(params: Params, scen: Scenario, cfg: SimConfig) -> State:
-    """x(0) = (p0, v0, 0, 0); estimates at their take-off values; filter at phi_d(0), theta_d(0)."""
+    """x(0) = (p0, v0, 0, 0); estimates at their take-off values; filter at phi_d(0), theta_d(0); motors
+    at the split of the initial command. The TSEKF starts at its prior for step 0."""
     dtype = cfg.jnp_dtype
     nom = nominal_of(params, scen)
     x0 = jnp.concatenate([scen.p0, scen.v0, jnp.zeros(6, dtype)]).astype(dtype)
+    X2 = jnp.concatenate([x0[3:6], x0[9:12]])
     if cfg.controller == "anftsmc":
         adapt = jnp.concatenate([jnp.broadcast_to(nom.m, (3,)), nom.J, inertia_ratios(nom.J)])
-        obs = observer_init(jnp.concatenate([x0[3:6], x0[9:12]]), dtype) if cfg.estimator == "rbf" else None
     else:
-        adapt, obs = params.asmc.k0, None
+        adapt = params.asmc.k0
+    obs = observer_init(X2, dtype) if runs_estimator(cfg, "rbf") else None
+    kf = tsekf.tsekf_init(X2, params.tsekf, dtype) if runs_estimator(cfg, "tsekf") else None
     s = State(x0, jnp.zeros(4, dtype), adapt.astype(dtype), obs)
     exo = exogenous(params, scen, jnp.zeros((), dtype), 0.25 * cfg.dt)
-    _, rec = derivative(s, exo, jnp.zeros(6, dtype), params, scen, nom, cfg)
-    return s._replace(filt=jnp.concatenate([rec.att_des, jnp.zeros(2, dtype)]))
+    sig_kf = None if kf is None else tsekf.estimates(kf)[1]
+    _, rec = derivative(s, exo, jnp.zeros(6, dtype), params, scen, nom, cfg, sig_kf)
+    motor = act.saturate(rec.f_cmd, params.actuators) if cfg.motor_lag else None
+    return s._replace(filt=jnp.concatenate([rec.att_des, jnp.zeros(2, dtype)]), kf=kf, motor=motor,
+                      u_int=None if kf is None else jnp.zeros(4, dtype))
+
+
+def _kf_model(nom: Nominal, exo: Exo, cfg: SimConfig):
+    return (nom.m, nom.J) if cfg.tsekf_model == "nominal" else (exo.m, exo.J)
 
 
 def rk4_step(f, state, dt, at_start, at_mid, at_end):
@@ -232,8 +283,20 @@ def rollout(params: Params, scen: Scenario, key, cfg: SimConfig):
         exo = exo_at(i.astype(dtype) * dt + stage_frac * dt)  # the 3 stage instants at once
         pick = lambda j: jax.tree_util.tree_map(lambda a: a[j], exo)
         d = disturbance(seed, i, scen.noise, dtype)
-        f = lambda s, e: derivative(s, e, d, params, scen, nom, cfg)
-        new, rec = rk4_step(f, state, dt, pick(0), pick(1), pick(2))
+        kf, sig_kf = state.kf, None
+        if kf is not None:  # discrete TSEKF at the step rate: update with y_k, hold over the step, predict
+            y = measure(state.plant, seed, i, scen.sensor_noise)
+            kf = tsekf.update(kf, jnp.concatenate([y[3:6], y[9:12]]), params.tsekf)
+            sig_kf = tsekf.estimates(kf)[1]
+        f = lambda s, e: derivative(s, e, d, params, scen, nom, cfg, sig_kf)
+        cont = state._replace(kf=None, u_int=None if kf is None else jnp.zeros_like(state.u_int))
+        new, rec = rk4_step(f, cont, dt, pick(0), pick(1), pick(2))
+        if kf is not None:  # input over the step: the RK4 average of the sent (U_z, U_R) = u_int / dt
+            u_bar = new.u_int / dt
+            m_k, J_k = _kf_model(nom, pick(0), cfg)
+            kf = tsekf.predict(kf, y[6:9], u_bar[0], u_bar[1:], m_k, J_k, params.vehicle.k_drag, params.vehicle.g,
+                               dt, params.tsekf)
+            new = new._replace(kf=kf)
         leaves = jax.tree_util.tree_leaves(new)
         ok = jnp.all(jnp.stack([jnp.all(jnp.isfinite(a)) for a in leaves])) & jnp.all(
             jnp.abs(new.plant) < DIVERGED)
@@ -259,6 +322,9 @@ _rollout_jit = jax.jit(rollout)
 def validate_start(params: Params, scen: Scenario, cfg: SimConfig) -> None:
     """Refuse starts the laws cannot handle: e(0) outside the PPF funnel (ANFTSMC, DERIVATION §4),
     or a take-off mass / inertia outside the projection bounds of m-hat and J-hat (§11.3)."""
+    if motor_fault_active(scen) and cfg.actuators != "motors":
+        raise ValueError("scenario.motor_fault is set but config.actuators = 'virtual' would ignore it; "
+                         "use actuators = 'motors' (--actuators motors)")
     if cfg.controller != "anftsmc":
         return
     f, n = params.ppf, params.nftsm

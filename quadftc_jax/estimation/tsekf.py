@@ -1,0 +1,118 @@
+"""Two-stage extended Kalman filter (TSEKF) of the actuator effectiveness sigma: the paper's comparison
+estimator (its ref [35]), in the optimal two-stage form of Hsieh & Chen (1999) with EKF Jacobians.
+
+Discrete filter model at the simulation step rate (explicit Euler over one step dt, inputs held):
+
+    X2_{k+1} = X2_k + dt (F(X2_k) + a_k ⊙ sigma_k) + w_k,   Q_x = q_x dt^2
+    sigma_{k+1} = sigma_k + w^sigma_k,                         Q_sigma = q_sigma dt   (random walk)
+    y_k = X2_k + v_k,                                          R = r
+
+with X2 = (V, Omega), F(X2) = (0, 0, -g, T(J_n) ⊙ (qr, pr, pq) - k Omega⊙Omega / J_n) and the regressor
+a = (r3(Theta_y) U_z, U_R) / (m_n, m_n, m_n, J_n) (DERIVATION §8's a = B U6, with the measured Theta_y).
+m_n, J_n are the model mass and inertia: the take-off values by default (the paper's TSEKF "relies on a
+detailed mathematical model", hence its bias once the load changes), or the true ones.
+
+The two stages: a bias-free filter (x-bar, P-bar), a bias filter (sigma-hat, P_sigma) and the coupling
+V, with X2-hat = x-bar + V sigma-hat and P_xx = P-bar + V P_sigma V^T. Both measurement updates use the
+Joseph form and every covariance is re-symmetrised, so P-bar and P_sigma stay symmetric positive definite
+in float32. The result equals the augmented-state EKF on (X2, sigma) (a test checks it).
+
+State: one (20, 6) array. Row 0 x-bar, row 1 sigma-hat, rows 2-7 P-bar, rows 8-13 P_sigma, rows 14-19 V.
+In ``sim.rollout`` it holds the prior (predicted) estimate between steps; each step runs ``update`` with
+the measurement at the step's start, the controller uses that posterior over the four RK4 stages, and
+``predict`` then propagates it with the step's stage-1 inputs.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from ..model.dynamics import gyro, inertia_ratios, thrust_axis
+from ..params import TSEKFParams
+
+_XB, _SG, _PB, _PS, _V = 0, 1, slice(2, 8), slice(8, 14), slice(14, 20)
+
+
+def _sym(P):
+    return 0.5 * (P + P.T)
+
+
+def pack(xbar, sigma, Pbar, Psig, V):
+    return jnp.concatenate([xbar[None], sigma[None], Pbar, Psig, V])
+
+
+def unpack(kf):
+    """(x-bar (6,), sigma-hat (6,), P-bar (6,6), P_sigma (6,6), V (6,6))."""
+    return kf[_XB], kf[_SG], kf[_PB], kf[_PS], kf[_V]
+
+
+def tsekf_init(X2, kp: TSEKFParams, dtype):
+    """X2-hat(0) = X2(0) (measured), sigma-hat(0) = 1, diagonal P(0), no coupling."""
+    z = jnp.zeros((6, 6), dtype)
+    return pack(X2.astype(dtype), jnp.ones(6, dtype), jnp.diag(kp.p0_x).astype(dtype),
+                jnp.diag(kp.p0_sigma).astype(dtype), z)
+
+
+def estimates(kf):
+    """(X2-hat (6,), sigma-hat (6,)) of the filter state."""
+    xbar, sig, _, _, V = unpack(kf)
+    return xbar + V @ sig, sig
+
+
+def full_covariance(kf):
+    """Covariance (12, 12) of (X2, sigma) that the two stages represent."""
+    _, _, Pb, Ps, V = unpack(kf)
+    VPs = V @ Ps
+    return jnp.block([[Pb + VPs @ V.T, VPs], [VPs.T, Ps]])
+
+
+def drift(X2, J, k_drag, g):
+    """F(X2) (6,): gravity on w, Coriolis and drag on Omega (eq 7 with the model inertia J)."""
+    Om = X2[3:]
+    return jnp.concatenate([jnp.zeros(2, X2.dtype), -jnp.broadcast_to(g, (1,)).astype(X2.dtype),
+                            inertia_ratios(J) * gyro(Om) - k_drag * Om * Om / J])
+
+
+def regressor(theta, Uz, U_R, m, J):
+    """a (6,) = (r3(theta) U_z, U_R) / (m, m, m, J): X2-dot = F + a ⊙ sigma."""
+    return jnp.concatenate([thrust_axis(theta) * Uz, U_R]) / jnp.concatenate([jnp.broadcast_to(m, (3,)), J])
+
+
+def update(kf, y, kp: TSEKFParams):
+    """Measurement update with y = measured X2 (6,) (H = I). Returns the posterior state."""
+    xb, sg, Pb, Ps, V = unpack(kf)
+    I6 = jnp.eye(6, dtype=kf.dtype)
+    R = jnp.diag(kp.r).astype(kf.dtype)
+    Sb = _sym(Pb + R)  # innovation covariance of the bias-free filter
+    Kb = jnp.linalg.solve(Sb, Pb).T  # P-bar Sb^-1 (both symmetric)
+    r_bar = y - xb
+    N = V  # sensitivity of the bias-free innovation to sigma (H V)
+    Sg = _sym(N @ Ps @ N.T + Sb)
+    Kg = jnp.linalg.solve(Sg, N @ Ps).T  # P_sigma N^T Sg^-1
+    sg_new = sg + Kg @ (r_bar - N @ sg)
+    xb_new = xb + Kb @ r_bar
+    IKb, IKg = I6 - Kb, I6 - Kg @ N
+    Pb_new = _sym(IKb @ Pb @ IKb.T + Kb @ R @ Kb.T)  # Joseph form
+    Ps_new = _sym(IKg @ Ps @ IKg.T + Kg @ Sb @ Kg.T)
+    return pack(xb_new, sg_new, Pb_new, Ps_new, V - Kb @ N)
+
+
+def predict(kf, theta, Uz, U_R, m, J, k_drag, g, dt, kp: TSEKFParams):
+    """Time update over one step with the inputs U_z (), U_R (3,) held, measured Euler angles theta (3,)
+    and model mass m, inertia J (3,). Returns the prior of the next step."""
+    xb, sg, Pb, Ps, V = unpack(kf)
+    dtype = kf.dtype
+    x_hat = xb + V @ sg
+    a = regressor(theta, Uz, U_R, m, J)
+    f = lambda x: x + dt * (drift(x, J, k_drag, g) + a * sg)
+    x_pred = f(x_hat)
+    A = jax.jacfwd(f)(x_hat)  # I + dt dF/dX2 at X2-hat
+    U = A @ V + dt * jnp.diag(a)  # A V + E, E = dt diag(a) = d x_pred / d sigma
+    q_s = (kp.q_sigma * dt).astype(dtype)
+    Ps_pred = Ps + jnp.diag(q_s)
+    U_bar = jnp.linalg.solve(Ps_pred, Ps @ U.T).T  # U P_sigma P_sigma_pred^-1
+    Qx = jnp.diag(kp.q_x * dt * dt).astype(dtype)
+    # P-bar_pred = A P-bar A^T + Q_x + U (P_s - P_s P_s_pred^-1 P_s) U^T, and the bracket = P_s P_s_pred^-1 Q_s
+    Pb_pred = _sym(A @ Pb @ A.T + Qx + (U_bar * q_s) @ U.T)
+    return pack(x_pred - U_bar @ sg, sg, Pb_pred, _sym(Ps_pred), U_bar)
