@@ -146,12 +146,13 @@ class Actuators:
 
     l: Any  # () arm length [m]
     b: Any  # () yaw torque per newton of rotor thrust [m]
+    f_min: Any  # () minimum thrust of one motor [N]: 0 for a real rotor (< 0 only to study the mixer alone)
     f_max: Any  # () maximum thrust of one motor [N]
     tau: Any  # () first-order motor time constant [s] (used with SimConfig.motor_lag)
 
     @staticmethod
     def paper() -> Actuators:
-        return Actuators(l=0.2, b=0.016, f_max=20.0, tau=0.03)
+        return Actuators(l=0.2, b=0.016, f_min=0.0, f_max=20.0, tau=0.03)
 
 
 @pytree_dataclass
@@ -296,3 +297,4 @@ def validate_params(p: Params) -> None:
     for name in ("l", "b", "f_max", "tau"):
         x = arr(getattr(p.actuators, name))
         _check(x > 0, f"actuators.{name} = {x} must be > 0")
+    _check(arr(p.actuators.f_min) < arr(p.actuators.f_max), "actuators.f_min must be < actuators.f_max")

@@ -38,6 +38,25 @@ def _sym(P):
     return 0.5 * (P + P.T)
 
 
+def spd_solve(S, B):
+    """S^-1 B for a symmetric positive definite S (n, n), B (n, k): Cholesky unrolled over the static n
+    (elementwise ops that fuse and vmap, in place of a LAPACK call per step)."""
+    n = S.shape[0]
+    L = [[None] * n for _ in range(n)]
+    for j in range(n):
+        d = S[j, j] - sum(L[j][k] * L[j][k] for k in range(j))
+        L[j][j] = jnp.sqrt(d)
+        for i in range(j + 1, n):
+            L[i][j] = (S[i, j] - sum(L[i][k] * L[j][k] for k in range(j))) / L[j][j]
+    y = []
+    for i in range(n):  # L y = B
+        y.append((B[i] - sum(L[i][k] * y[k] for k in range(i))) / L[i][i])
+    x = [None] * n
+    for i in reversed(range(n)):  # L^T x = y
+        x[i] = (y[i] - sum(L[k][i] * x[k] for k in range(i + 1, n))) / L[i][i]
+    return jnp.stack(x)
+
+
 def pack(xbar, sigma, Pbar, Psig, V):
     return jnp.concatenate([xbar[None], sigma[None], Pbar, Psig, V])
 
@@ -85,11 +104,11 @@ def update(kf, y, kp: TSEKFParams):
     I6 = jnp.eye(6, dtype=kf.dtype)
     R = jnp.diag(kp.r).astype(kf.dtype)
     Sb = _sym(Pb + R)  # innovation covariance of the bias-free filter
-    Kb = jnp.linalg.solve(Sb, Pb).T  # P-bar Sb^-1 (both symmetric)
+    Kb = spd_solve(Sb, Pb).T  # P-bar Sb^-1 (both symmetric)
     r_bar = y - xb
     N = V  # sensitivity of the bias-free innovation to sigma (H V)
     Sg = _sym(N @ Ps @ N.T + Sb)
-    Kg = jnp.linalg.solve(Sg, N @ Ps).T  # P_sigma N^T Sg^-1
+    Kg = spd_solve(Sg, N @ Ps).T  # P_sigma N^T Sg^-1
     sg_new = sg + Kg @ (r_bar - N @ sg)
     xb_new = xb + Kb @ r_bar
     IKb, IKg = I6 - Kb, I6 - Kg @ N
@@ -111,7 +130,7 @@ def predict(kf, theta, Uz, U_R, m, J, k_drag, g, dt, kp: TSEKFParams):
     U = A @ V + dt * jnp.diag(a)  # A V + E, E = dt diag(a) = d x_pred / d sigma
     q_s = (kp.q_sigma * dt).astype(dtype)
     Ps_pred = Ps + jnp.diag(q_s)
-    U_bar = jnp.linalg.solve(Ps_pred, Ps @ U.T).T  # U P_sigma P_sigma_pred^-1
+    U_bar = spd_solve(Ps_pred, Ps @ U.T).T  # U P_sigma P_sigma_pred^-1
     Qx = jnp.diag(kp.q_x * dt * dt).astype(dtype)
     # P-bar_pred = A P-bar A^T + Q_x + U (P_s - P_s P_s_pred^-1 P_s) U^T, and the bracket = P_s P_s_pred^-1 Q_s
     Pb_pred = _sym(A @ Pb @ A.T + Qx + (U_bar * q_s) @ U.T)

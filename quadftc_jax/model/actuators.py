@@ -37,13 +37,13 @@ def unmix(u, ap: Actuators):
 
 
 def saturate(f, ap: Actuators):
-    """Per-motor limits 0 <= f_i <= f_max."""
-    return jnp.clip(f, 0.0, ap.f_max)
+    """Per-motor limits f_min <= f_i <= f_max (f_min = 0 for a real rotor)."""
+    return jnp.clip(f, ap.f_min, ap.f_max)
 
 
 def is_saturated(f_cmd, ap: Actuators):
-    """() bool: the demanded split leaves [0, f_max] on some motor."""
-    return jnp.any((f_cmd < 0.0) | (f_cmd > ap.f_max))
+    """() bool: the demanded split leaves [f_min, f_max] on some motor."""
+    return jnp.any((f_cmd < ap.f_min) | (f_cmd > ap.f_max))
 
 
 def lag_rhs(f, f_cmd, ap: Actuators):
