@@ -55,8 +55,7 @@ def evaluate(m: dict, recs: dict) -> list[dict]:
                   for i in fch), v,
         "reproduced: every faulted channel has mean error < 0.05 after onset + 2 s and stays within 0.05 "
         "by 3 s; partly: mean error < 0.1")
-    row("tsekf_bias", "5.1", "The TSEKF has a minor estimation error under the load change.",
-        "no TSEKF in this build", UNTESTED, "needs the TSEKF estimator (a separate issue)")
+    _tsekf_row(row, a, ra, fch)
 
     s_att = float(np.max(a.settle_att))
     row("att_1s", "5.2", "Attitude tracking converges in about 1 s.",
@@ -129,6 +128,29 @@ def evaluate(m: dict, recs: dict) -> list[dict]:
         f"max |U_R| = {_f(ur_all)} N m over the run, {_f(ur_late)} N m after 1 s; max U_z = {_f(a.max_Uz)} N",
         v, "reproduced: |U_R| <= 2 N m throughout (a ~0.2 m arm x ~10 N motor); partly: after 1 s only")
     return rows
+
+
+def _tsekf_row(row, a, ra, fch):
+    """RBFNN (fed) against the TSEKF (passive monitor, ``sigma_mon``) on the same run."""
+    claim = ("The TSEKF has a minor estimation error under the load change; the RBFNN observer is accurate "
+             "within about 2 s.")
+    kf = np.array([a.monitor_est_err[i] for i in fch])
+    if not fch or not np.all(np.isfinite(kf)):
+        row("tsekf_bias", "5.1", claim, "no TSEKF monitor in this run", UNTESTED, "needs SimConfig(monitor='tsekf')")
+        return
+    rbf = np.array([a.fault_est_err[i] for i in fch])
+    t_load = a.event_t[_ev("load")]
+    late = ra.t >= (t_load if np.isfinite(t_load) else 0.0) + 2.0
+    ez = np.abs(ra.sigma_mon[late, 2] - ra.sigma[late, 2])
+    per = "; ".join(f"sigma{i + 1}: RBFNN {_f(a.fault_est_err[i])} (max {_f(a.fault_est_err_max[i])}), TSEKF "
+                    f"{_f(a.monitor_est_err[i])} (max {_f(a.monitor_est_err_max[i])})" for i in fch)
+    measured = (f"mean |sigma-hat - sigma| after onset + 2 s: {per}; unfaulted sigma3 after the load change + 2 s: "
+                f"TSEKF mean {_f(ez.mean())}, max {_f(ez.max())} (it trusts the take-off mass and inertia)")
+    worse = np.mean(kf) > np.mean(rbf)
+    v = (REPRODUCED if worse and np.max(kf) < 0.1 else PARTLY if worse else NOT)
+    row("tsekf_bias", "5.1", claim, measured, v,
+        "reproduced: the TSEKF's mean error (faulted channels) exceeds the RBFNN's and stays < 0.1 on every "
+        "channel ('minor'); partly: it exceeds the RBFNN's but not minor; not reproduced: the TSEKF is as good")
 
 
 def write(rows: list[dict], out_dir) -> tuple[str, str]:

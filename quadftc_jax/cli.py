@@ -14,11 +14,11 @@ from . import claims, metrics, plots
 from .config import ConfigError, load_gains, load_toml
 from .params import CONTROLLERS, Params, SimConfig
 from .pytree import replace
-from .scenarios import SCENARIOS, get, with_noise
+from .scenarios import SCENARIOS, get, motor_fault_active, with_noise
 from .sim import simulate
 
 NPZ_FIELDS = ("t", "pos", "vel", "att", "omega", "e_pos", "e_att", "att_ref", "U", "Uz", "U_R", "sigma",
-              "sigma_hat", "m", "m_hat", "J", "J_hat", "mu", "S", "d_hat", "alive")
+              "sigma_hat", "m", "m_hat", "J", "J_hat", "mu", "S", "d_hat", "alive", "sigma_mon", "f_cmd", "f_motor", "sat")
 
 
 def _versions() -> dict:
@@ -50,8 +50,9 @@ def cmd_reproduce(args) -> int:
     os.makedirs(out, exist_ok=True)
     scen, params = get("paper"), Params.paper()
     recs, mets, out_json = {}, {}, {"scenario": "paper", "seed": args.seed, "versions": _versions()}
-    for c in CONTROLLERS:
-        cfg = SimConfig(controller=c, log_every=1, dtype="float64" if args.float64 else "float32")
+    for c in CONTROLLERS:  # ANFTSMC (RBFNN fed) carries the TSEKF as passive monitor for Fig. 5
+        cfg = SimConfig(controller=c, log_every=1, dtype="float64" if args.float64 else "float32",
+                        monitor="tsekf" if c == "anftsmc" else "none")
         rec, m, wall = _run(scen, params, cfg, args.seed)
         recs[c], mets[c] = rec, m
         out_json[c] = {**metrics.to_jsonable(m), "wall_s_incl_compile": wall}
@@ -59,7 +60,7 @@ def cmd_reproduce(args) -> int:
         print(f"{c:8s} crash={bool(m.crash)} ({metrics.CRASH_REASONS[int(m.crash_reason)]}) "
               f"rms_pos={np.round(m.rms_pos, 4)} m  ppf_ratio={np.round(m.ppf_ratio, 3)}  [{wall:.1f} s]")
     _write_json(os.path.join(out, "metrics.json"), out_json)
-    plots.paper_figures(recs, params.ppf, out)
+    plots.paper_figures(recs, params.ppf, out, estimates={"TSEKF": recs["anftsmc"].sigma_mon})
     rows = claims.evaluate(mets, recs)
     claims.write(rows, out)
     for r in rows:
@@ -75,9 +76,15 @@ def cmd_simulate(args) -> int:
         scen, params, cfg, seed = get(args.scenario), Params.paper(), SimConfig(), 0
     over = {k: v for k, v in (("controller", args.controller), ("horizon", args.horizon), ("dt", args.dt),
                               ("log_every", args.log_every), ("sign", args.sign), ("plant", args.plant),
-                              ("observer_model", args.observer_model)) if v is not None}
+                              ("observer_model", args.observer_model), ("estimator", args.estimator),
+                              ("monitor", args.monitor), ("tsekf_model", args.tsekf_model),
+                              ("actuators", args.actuators)) if v is not None}
     if args.float64:
         over["dtype"] = "float64"
+    if args.motor_lag:
+        over["motor_lag"] = True
+    if args.actuators is None and motor_fault_active(scen):  # a motor fault needs the motor layer
+        over["actuators"] = "motors"
     cfg = replace(cfg, **over)
     if args.noise is not None:
         scen = with_noise(scen, args.noise)
@@ -117,6 +124,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--sign", choices=("tanh", "exact"))
     s.add_argument("--plant", choices=("coupled", "decoupled"))
     s.add_argument("--observer-model", choices=("true", "adaptive"), dest="observer_model")
+    s.add_argument("--estimator", choices=("rbf", "tsekf", "none"), help="sigma-hat fed to ANFTSMC")
+    s.add_argument("--monitor", choices=("none", "rbf", "tsekf"), help="passive estimator, logged as sigma_mon")
+    s.add_argument("--tsekf-model", choices=("nominal", "true"), dest="tsekf_model",
+                   help="m, J the TSEKF trusts (default: take-off values)")
+    s.add_argument("--actuators", choices=("virtual", "motors"),
+                   help="motors: eq 1 mixer with per-motor limits (default for scenarios with a motor fault)")
+    s.add_argument("--motor-lag", action="store_true", dest="motor_lag", help="first-order motor lag")
     s.add_argument("--float64", action="store_true")
     s.add_argument("--gains", help="gains file (TOML [group] tables, as written by `quadftc tune`) over the config's")
     s.add_argument("--out", default="results/simulate")

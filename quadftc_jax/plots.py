@@ -42,17 +42,23 @@ def mass(runs: Mapping, path):
     return _save(fig, path)
 
 
-def faults(runs: Mapping, path, channels=None):
-    """Fig. 5: true sigma_i and the estimate sigma-hat_i on the faulted channels."""
+def faults(runs: Mapping, path, channels=None, estimates: Mapping | None = None):
+    """Fig. 5: true sigma_i and the estimate sigma-hat_i on the faulted channels. ``estimates`` maps a legend
+    name (e.g. "TSEKF") to more (T, 6) estimates on the first run's time base; with them the z channel
+    (unfaulted, hit by the mass change) is shown too."""
     first = next(iter(runs.values()))
+    estimates = estimates or {}
     if channels is None:
-        channels = [i for i in range(6) if np.any(first.sigma[:, i] != 1.0)] or [0]
+        channels = [i for i in range(6) if np.any(first.sigma[:, i] != 1.0) or (i == 2 and estimates)] or [0]
     fig, axes = plt.subplots(len(channels), 1, figsize=(6, 2.2 * len(channels)), squeeze=False)
     for ax, i in zip(axes[:, 0], channels):
         ax.plot(first.t, first.sigma[:, i], "k", lw=1.5, label=rf"$\sigma_{i + 1}$ true")
         for lab, r in runs.items():
             if np.any(r.sigma_hat[:, i] != 1.0):
                 ax.plot(r.t, r.sigma_hat[:, i], "--", **{**_style(lab), "label": rf"$\hat\sigma_{i + 1}$ RBFNN"})
+        for k, (name, est) in enumerate(estimates.items()):
+            ax.plot(first.t, est[:, i], ":", color=("tab:green", "tab:purple")[k % 2], lw=1.2,
+                    label=rf"$\hat\sigma_{i + 1}$ {name}")
         ax.set(ylabel=rf"$\sigma_{i + 1}$ ({CHANNELS[i]})")
         ax.legend(loc="lower left", fontsize=8)
     axes[-1, 0].set_xlabel("t [s]")
@@ -109,11 +115,11 @@ def inputs(runs: Mapping, path):
     return _save(fig, path)
 
 
-def paper_figures(runs: Mapping, ppf: PPF, out_dir) -> list[str]:
-    """Write Figures 4-10 of the paper into out_dir; returns the paths."""
+def paper_figures(runs: Mapping, ppf: PPF, out_dir, estimates: Mapping | None = None) -> list[str]:
+    """Write Figures 4-10 of the paper into out_dir (``estimates``: extra Fig. 5 curves, see ``faults``)."""
     os.makedirs(out_dir, exist_ok=True)
     j = lambda n: os.path.join(out_dir, n)
-    paths = [mass(runs, j("fig4_mass.png")), faults(runs, j("fig5_faults.png"))]
+    paths = [mass(runs, j("fig4_mass.png")), faults(runs, j("fig5_faults.png"), estimates=estimates)]
     paths += [position_error(runs, ppf, k, j(f"fig{6 + k}_{'xyz'[k]}_error.png")) for k in range(3)]
     paths += [attitude_error(runs, j("fig9_attitude_error.png")), inputs(runs, j("fig10_inputs.png"))]
     return paths

@@ -174,3 +174,18 @@ def test_rollout_vmaps_over_mixed_load_families_and_fault_kinds():
         np.testing.assert_allclose(np.asarray(recs.pos[i]), solo.pos, atol=1e-5)
         np.testing.assert_allclose(np.asarray(recs.sigma[i]), solo.sigma, atol=1e-6)
     assert not np.allclose(np.asarray(recs.m[0]), np.asarray(recs.m[1]))
+
+
+def test_tsekf_monitor_is_passive():
+    """A monitor never changes the flight; it is logged in sigma_mon and scored in monitor_est_err."""
+    s = scenarios.paper()
+    base = simulate(s, config=SHORT)
+    mon = simulate(s, config=replace(SHORT, monitor="tsekf"))
+    for name in ("pos", "att", "U", "U_R", "sigma_hat", "d_hat"):
+        np.testing.assert_array_equal(getattr(mon, name), getattr(base, name))
+    assert np.all(base.sigma_mon == 1.0) and np.any(mon.sigma_mon != 1.0)
+    with pytest.raises(ValueError, match="monitor"):
+        simulate(s, config=replace(SHORT, monitor="rbf"))  # the RBF already feeds the controller
+    m = metrics.run_metrics(mon, s, Params.paper().ppf, replace(SHORT, monitor="tsekf"))
+    assert np.all(np.isnan(m.monitor_est_err))  # no fault onset + 2 s within 1 s
+    assert np.all(np.isfinite(base.f_cmd)) and np.array_equal(base.f_cmd, base.f_motor)
