@@ -17,7 +17,8 @@ from .params import Params, SimConfig
 from .pytree import replace
 from .scenarios import Scenario, get
 
-TOP_KEYS = {"scenario", "controller", "seed", "noise", "v0", "p0", "sim", "load", "fault", "gains"}
+TOP_KEYS = {"scenario", "controller", "seed", "noise", "v0", "p0", "sim", "load", "fault", "gains", "sensor_noise"}
+MOTORS = ("motor1", "motor2", "motor3", "motor4")  # [[fault]] channel names of the motor layer (eq 1)
 
 
 class ConfigError(ValueError):
@@ -76,16 +77,19 @@ _FAULT_KEYS = {"step": ("severity", "t0"), "sine": ("severity", "t0", "amp", "om
                "ramp": ("severity", "t0", "duration")}
 
 
-def _faults(items: list) -> F.Fault:
+def _faults(items: list) -> tuple[F.Fault, F.Fault]:
+    """(virtual-channel fault, motor fault) from the [[fault]] tables."""
+    from .model.actuators import no_motor_fault
+
     if not isinstance(items, list):
         raise ConfigError("fault must be an array of tables ([[fault]])")
-    f, seen = F.no_fault(), set()
+    f, fm, seen = F.no_fault(), no_motor_fault(), set()
     for n, it in enumerate(items):
         where = f"fault[{n}]."
         _check_keys(it, {"channel", "kind", "severity", "t0", "amp", "omega", "phase", "duration"}, where)
         ch = it.get("channel")
-        if ch not in F.CHANNELS:
-            raise ConfigError(f"{where}channel = {ch!r}; expected one of {F.CHANNELS}")
+        if ch not in F.CHANNELS + MOTORS:
+            raise ConfigError(f"{where}channel = {ch!r}; expected one of {F.CHANNELS + MOTORS}")
         if ch in seen:
             raise ConfigError(f"{where}channel = {ch!r} has a fault already (one fault per channel)")
         seen.add(ch)
@@ -93,14 +97,16 @@ def _faults(items: list) -> F.Fault:
         if kind not in _FAULT_KEYS:
             raise ConfigError(f"{where}kind = {kind!r}; expected step, sine or ramp")
         v = {k: _num(it, k, where) for k in _FAULT_KEYS[kind]}
-        i = F.CHANNELS.index(ch)
+        motor = ch in MOTORS
+        i, g = (MOTORS.index(ch), fm) if motor else (F.CHANNELS.index(ch), f)
         if kind == "step":
-            f = F.with_step(f, i, v["severity"], v["t0"])
+            g = F.with_step(g, i, v["severity"], v["t0"])
         elif kind == "sine":
-            f = F.with_sine(f, i, v["severity"], v["amp"], v["omega"], _num(it, "phase", where, 0.0), v["t0"])
+            g = F.with_sine(g, i, v["severity"], v["amp"], v["omega"], _num(it, "phase", where, 0.0), v["t0"])
         else:
-            f = F.with_ramp(f, i, v["severity"], v["t0"], v["duration"])
-    return f
+            g = F.with_ramp(g, i, v["severity"], v["t0"], v["duration"])
+        f, fm = (f, g) if motor else (g, fm)
+    return f, fm
 
 
 def _override(obj, table: dict, where: str):
@@ -135,7 +141,15 @@ def from_dict(d: dict[str, Any]):
     if "load" in d:
         scen = replace(scen, load=_load(d["load"]))
     if "fault" in d:
-        scen = replace(scen, fault=_faults(d["fault"]))
+        fault, motor_fault = _faults(d["fault"])
+        scen = replace(scen, fault=fault, motor_fault=motor_fault)
+    if "sensor_noise" in d:
+        try:
+            std = np.broadcast_to(np.asarray(d["sensor_noise"], dtype=np.float64), (12,)).copy()
+        except (TypeError, ValueError) as e:
+            raise ConfigError(f"sensor_noise = {d['sensor_noise']!r} must be a number or 12 numbers "
+                              "(std of P, V, Theta, Omega)") from e
+        scen = replace(scen, sensor_noise=std)
     if "noise" in d:
         scen = replace(scen, noise=np.full(6, _num(d, "noise", "")))
     for k in ("p0", "v0"):

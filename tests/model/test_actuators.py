@@ -93,3 +93,16 @@ def test_refused_combinations():
     bad = replace(s, motor_fault=replace(s.motor_fault, severity=np.array([0, 0, 0, 1.5])))
     with pytest.raises(ValueError, match="motor_fault.severity"):
         simulate(bad, config=SimConfig(horizon=0.1, actuators="motors"))
+
+
+def test_config_reads_motor_faults_and_sensor_noise():
+    from quadftc_jax.config import ConfigError, from_dict
+
+    scen, _, cfg, _ = from_dict({"fault": [{"channel": "motor4", "severity": 0.4, "t0": 12.0},
+                                           {"channel": "y", "severity": 0.2, "t0": 3.0}],
+                                 "sensor_noise": 1e-3, "sim": {"actuators": "motors", "monitor": "tsekf"}})
+    np.testing.assert_array_equal(scen.motor_fault.severity, [0, 0, 0, 0.4])
+    np.testing.assert_array_equal(scen.fault.severity, [0, 0.2, 0, 0, 0, 0])
+    assert np.all(scen.sensor_noise == 1e-3) and cfg.actuators == "motors" and cfg.monitor == "tsekf"
+    with pytest.raises(ConfigError, match="channel"):
+        from_dict({"fault": [{"channel": "motor5", "severity": 0.4, "t0": 1.0}]})
