@@ -75,7 +75,7 @@ class Record(NamedTuple):
     sigma_mon: jnp.ndarray = None  # (6,) raw estimate of the passive monitor (SimConfig.monitor; 1 without)
     f_cmd: jnp.ndarray = None  # (4,) motor split of the commanded (U_z, U_R) by eq 1 [N] (any actuator mode)
     f_motor: jnp.ndarray = None  # (4,) thrust each motor applies [N] (virtual actuators: = f_cmd)
-    sat: jnp.ndarray = None  # () bool: f_cmd outside [0, f_max] on some motor
+    sat: jnp.ndarray = None  # () bool: f_cmd outside [f_min, f_max] on some motor
 
 
 class Nominal(NamedTuple):
@@ -247,8 +247,22 @@ def initial_state(params: Params, scen: Scenario, cfg: SimConfig) -> State:
                       u_int=None if kf is None else jnp.zeros(4, dtype))
 
 
-def _kf_model(nom: Nominal, exo: Exo, cfg: SimConfig):
-    return (nom.m, nom.J) if cfg.tsekf_model == "nominal" else (exo.m, exo.J)
+def _kf_update(kf, x, seed, i, params: Params, scen: Scenario):
+    """TSEKF update with y_k, the measured plant state at the start of step i. Returns (kf, y_k (12,))."""
+    y = measure(x, seed, i, scen.sensor_noise)
+    return tsekf.update(kf, jnp.concatenate([y[3:6], y[9:12]]), params.tsekf), y
+
+
+def _kf_predict(kf, y, u_int, exo: Exo, nom: Nominal, params: Params, cfg: SimConfig, dt):
+    """TSEKF prediction over the step with its input, the RK4 average of the sent (U_z, U_R) = u_int / dt,
+    the measured Euler angles and the model mass and inertia (take-off or true, cfg.tsekf_model)."""
+    if cfg.tsekf_model == "nominal":
+        m, J, damp = nom.m, nom.J, 0.0
+    else:
+        m, J, damp = exo.m, exo.J, jnp.concatenate([jnp.broadcast_to(exo.m_dot / exo.m, (3,)), exo.J_dot / exo.J])
+    u = u_int / dt
+    return tsekf.predict(kf, y[6:9], u[0], u[1:], m, J, params.vehicle.k_drag, params.vehicle.g, dt, params.tsekf,
+                         damp)
 
 
 def rk4_step(f, state, dt, at_start, at_mid, at_end):
@@ -283,20 +297,15 @@ def rollout(params: Params, scen: Scenario, key, cfg: SimConfig):
         exo = exo_at(i.astype(dtype) * dt + stage_frac * dt)  # the 3 stage instants at once
         pick = lambda j: jax.tree_util.tree_map(lambda a: a[j], exo)
         d = disturbance(seed, i, scen.noise, dtype)
-        kf, sig_kf = state.kf, None
-        if kf is not None:  # discrete TSEKF at the step rate: update with y_k, hold over the step, predict
-            y = measure(state.plant, seed, i, scen.sensor_noise)
-            kf = tsekf.update(kf, jnp.concatenate([y[3:6], y[9:12]]), params.tsekf)
-            sig_kf = tsekf.estimates(kf)[1]
+        kf = state.kf
+        if kf is not None:  # discrete TSEKF at the step rate: update, hold sigma-hat over the step, predict
+            kf, y = _kf_update(kf, state.plant, seed, i, params, scen)
+        sig_kf = None if kf is None else tsekf.estimates(kf)[1]
         f = lambda s, e: derivative(s, e, d, params, scen, nom, cfg, sig_kf)
         cont = state._replace(kf=None, u_int=None if kf is None else jnp.zeros_like(state.u_int))
         new, rec = rk4_step(f, cont, dt, pick(0), pick(1), pick(2))
-        if kf is not None:  # input over the step: the RK4 average of the sent (U_z, U_R) = u_int / dt
-            u_bar = new.u_int / dt
-            m_k, J_k = _kf_model(nom, pick(0), cfg)
-            kf = tsekf.predict(kf, y[6:9], u_bar[0], u_bar[1:], m_k, J_k, params.vehicle.k_drag, params.vehicle.g,
-                               dt, params.tsekf)
-            new = new._replace(kf=kf)
+        if kf is not None:
+            new = new._replace(kf=_kf_predict(kf, y, new.u_int, pick(0), nom, params, cfg, dt))
         leaves = jax.tree_util.tree_leaves(new)
         ok = jnp.all(jnp.stack([jnp.all(jnp.isfinite(a)) for a in leaves])) & jnp.all(
             jnp.abs(new.plant) < DIVERGED)

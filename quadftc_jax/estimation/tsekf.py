@@ -10,7 +10,8 @@ Discrete filter model at the simulation step rate (explicit Euler over one step 
 with X2 = (V, Omega), F(X2) = (0, 0, -g, T(J_n) ⊙ (qr, pr, pq) - k Omega⊙Omega / J_n) and the regressor
 a = (r3(Theta_y) U_z, U_R) / (m_n, m_n, m_n, J_n) (DERIVATION §8's a = B U6, with the measured Theta_y).
 m_n, J_n are the model mass and inertia: the take-off values by default (the paper's TSEKF "relies on a
-detailed mathematical model", hence its bias once the load changes), or the true ones.
+detailed mathematical model", hence its bias once the load changes), or the true m(t), J(t) together with
+the load terms -(m-dot/m) V, -(J-dot/J) Omega of the plant [D3c].
 
 The two stages: a bias-free filter (x-bar, P-bar), a bias filter (sigma-hat, P_sigma) and the coupling
 V, with X2-hat = x-bar + V sigma-hat and P_xx = P-bar + V P_sigma V^T. Both measurement updates use the
@@ -86,11 +87,12 @@ def full_covariance(kf):
     return jnp.block([[Pb + VPs @ V.T, VPs], [VPs.T, Ps]])
 
 
-def drift(X2, J, k_drag, g):
-    """F(X2) (6,): gravity on w, Coriolis and drag on Omega (eq 7 with the model inertia J)."""
+def drift(X2, J, k_drag, g, damp=0.0):
+    """F(X2) (6,): gravity on w, Coriolis and drag on Omega (eq 7 with the model inertia J), and the load
+    terms -damp ⊙ X2 with damp = (m-dot/m (3,), J-dot/J (3,)) (zero for a constant model)."""
     Om = X2[3:]
     return jnp.concatenate([jnp.zeros(2, X2.dtype), -jnp.broadcast_to(g, (1,)).astype(X2.dtype),
-                            inertia_ratios(J) * gyro(Om) - k_drag * Om * Om / J])
+                            inertia_ratios(J) * gyro(Om) - k_drag * Om * Om / J]) - damp * X2
 
 
 def regressor(theta, Uz, U_R, m, J):
@@ -117,14 +119,14 @@ def update(kf, y, kp: TSEKFParams):
     return pack(xb_new, sg_new, Pb_new, Ps_new, V - Kb @ N)
 
 
-def predict(kf, theta, Uz, U_R, m, J, k_drag, g, dt, kp: TSEKFParams):
-    """Time update over one step with the inputs U_z (), U_R (3,) held, measured Euler angles theta (3,)
-    and model mass m, inertia J (3,). Returns the prior of the next step."""
+def predict(kf, theta, Uz, U_R, m, J, k_drag, g, dt, kp: TSEKFParams, damp=0.0):
+    """Time update over one step with the inputs U_z (), U_R (3,) held, measured Euler angles theta (3,),
+    model mass m, inertia J (3,) and load terms ``damp`` (see ``drift``). Returns the prior of the next step."""
     xb, sg, Pb, Ps, V = unpack(kf)
     dtype = kf.dtype
     x_hat = xb + V @ sg
     a = regressor(theta, Uz, U_R, m, J)
-    f = lambda x: x + dt * (drift(x, J, k_drag, g) + a * sg)
+    f = lambda x: x + dt * (drift(x, J, k_drag, g, damp) + a * sg)
     x_pred = f(x_hat)
     A = jax.jacfwd(f)(x_hat)  # I + dt dF/dX2 at X2-hat
     U = A @ V + dt * jnp.diag(a)  # A V + E, E = dt diag(a) = d x_pred / d sigma
