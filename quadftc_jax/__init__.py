@@ -18,13 +18,14 @@ from .model.dynamics import plant_derivative
 from .model.faults import Fault
 from .model.payload import Load
 from .model.reference import Reference
-from .params import PPF, ASMCGains, NFTSMGains, ObserverParams, Params, SimConfig, Vehicle
+from .params import PPF, Actuators, ASMCGains, NFTSMGains, ObserverParams, Params, SimConfig, TSEKFParams, Vehicle
 from .scenarios import Scenario
 from .sim import Record, State, rollout, simulate
 
 __all__ = [
            "PPF",
            "ASMCGains",
+           "Actuators",
            "Fault",
            "Load",
            "Metrics",
@@ -36,6 +37,7 @@ __all__ = [
            "Scenario",
            "SimConfig",
            "State",
+           "TSEKFParams",
            "Vehicle",
            "compute_metrics",
            "faults",

@@ -30,3 +30,7 @@ def test_reproduce_paper_run(tmp_path):
     rows = {r["id"]: r for r in json.loads((tmp_path / "claims.json").read_text())}
     assert rows["ppf_kept"]["verdict"] == "reproduced" and rows["asmc_load_z"]["verdict"] == "reproduced"
     assert all(r["verdict"] in ("reproduced", "partly", "not reproduced", "not evaluated") for r in rows.values())
+    # Fig. 5 comparison: the TSEKF monitor (take-off mass) is scored and worse than the RBFNN under the load change
+    assert rows["tsekf_bias"]["verdict"] in ("reproduced", "partly") and "TSEKF" in rows["tsekf_bias"]["measured"]
+    assert min(a["monitor_est_err"][i] for i in (1, 3, 4)) > max(a["fault_est_err"][i] for i in (1, 3, 4))
+    assert "sigma_mon" in tr.files and np.any(tr["sigma_mon"] != 1.0)
