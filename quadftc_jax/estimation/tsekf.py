@@ -30,6 +30,7 @@ import jax
 import jax.numpy as jnp
 
 from ..model.dynamics import gyro, inertia_ratios, thrust_axis
+from ..numerics import usum
 from ..params import TSEKFParams
 
 _XB, _SG, _PB, _PS, _V = 0, 1, slice(2, 8), slice(8, 14), slice(14, 20)
@@ -37,6 +38,15 @@ _XB, _SG, _PB, _PS, _V = 0, 1, slice(2, 8), slice(8, 14), slice(14, 20)
 
 def _sym(P):
     return 0.5 * (P + P.T)
+
+
+def _mm(A, B):
+    """A @ B for small matrices as fusible multiply-adds (XLA:CPU runs a 6x6 dot as its own kernel)."""
+    return usum(A[:, :, None] * B[None, :, :], axis=1)
+
+
+def _mv(A, x):
+    return usum(A * x[None, :], axis=1)
 
 
 def spd_solve(S, B):
@@ -77,14 +87,14 @@ def tsekf_init(X2, kp: TSEKFParams, dtype):
 def estimates(kf):
     """(X2-hat (6,), sigma-hat (6,)) of the filter state."""
     xbar, sig, _, _, V = unpack(kf)
-    return xbar + V @ sig, sig
+    return xbar + _mv(V, sig), sig
 
 
 def full_covariance(kf):
     """Covariance (12, 12) of (X2, sigma) that the two stages represent."""
     _, _, Pb, Ps, V = unpack(kf)
-    VPs = V @ Ps
-    return jnp.block([[Pb + VPs @ V.T, VPs], [VPs.T, Ps]])
+    VPs = _mm(V, Ps)
+    return jnp.block([[Pb + _mm(VPs, V.T), VPs], [VPs.T, Ps]])
 
 
 def drift(X2, J, k_drag, g, damp=0.0):
@@ -109,14 +119,15 @@ def update(kf, y, kp: TSEKFParams):
     Kb = spd_solve(Sb, Pb).T  # P-bar Sb^-1 (both symmetric)
     r_bar = y - xb
     N = V  # sensitivity of the bias-free innovation to sigma (H V)
-    Sg = _sym(N @ Ps @ N.T + Sb)
-    Kg = spd_solve(Sg, N @ Ps).T  # P_sigma N^T Sg^-1
-    sg_new = sg + Kg @ (r_bar - N @ sg)
-    xb_new = xb + Kb @ r_bar
-    IKb, IKg = I6 - Kb, I6 - Kg @ N
-    Pb_new = _sym(IKb @ Pb @ IKb.T + Kb @ R @ Kb.T)  # Joseph form
-    Ps_new = _sym(IKg @ Ps @ IKg.T + Kg @ Sb @ Kg.T)
-    return pack(xb_new, sg_new, Pb_new, Ps_new, V - Kb @ N)
+    NPs = _mm(N, Ps)
+    Sg = _sym(_mm(NPs, N.T) + Sb)
+    Kg = spd_solve(Sg, NPs).T  # P_sigma N^T Sg^-1
+    sg_new = sg + _mv(Kg, r_bar - _mv(N, sg))
+    xb_new = xb + _mv(Kb, r_bar)
+    IKb, IKg = I6 - Kb, I6 - _mm(Kg, N)
+    Pb_new = _sym(_mm(_mm(IKb, Pb), IKb.T) + _mm(Kb * kp.r.astype(kf.dtype)[None, :], Kb.T))  # Joseph form
+    Ps_new = _sym(_mm(_mm(IKg, Ps), IKg.T) + _mm(_mm(Kg, Sb), Kg.T))
+    return pack(xb_new, sg_new, Pb_new, Ps_new, V - _mm(Kb, N))
 
 
 def predict(kf, theta, Uz, U_R, m, J, k_drag, g, dt, kp: TSEKFParams, damp=0.0):
@@ -124,16 +135,16 @@ def predict(kf, theta, Uz, U_R, m, J, k_drag, g, dt, kp: TSEKFParams, damp=0.0):
     model mass m, inertia J (3,) and load terms ``damp`` (see ``drift``). Returns the prior of the next step."""
     xb, sg, Pb, Ps, V = unpack(kf)
     dtype = kf.dtype
-    x_hat = xb + V @ sg
+    x_hat = xb + _mv(V, sg)
     a = regressor(theta, Uz, U_R, m, J)
     f = lambda x: x + dt * (drift(x, J, k_drag, g, damp) + a * sg)
     x_pred = f(x_hat)
     A = jax.jacfwd(f)(x_hat)  # I + dt dF/dX2 at X2-hat
-    U = A @ V + dt * jnp.diag(a)  # A V + E, E = dt diag(a) = d x_pred / d sigma
+    U = _mm(A, V) + dt * jnp.diag(a)  # A V + E, E = dt diag(a) = d x_pred / d sigma
     q_s = (kp.q_sigma * dt).astype(dtype)
     Ps_pred = Ps + jnp.diag(q_s)
-    U_bar = spd_solve(Ps_pred, Ps @ U.T).T  # U P_sigma P_sigma_pred^-1
+    U_bar = spd_solve(Ps_pred, _mm(Ps, U.T)).T  # U P_sigma P_sigma_pred^-1
     Qx = jnp.diag(kp.q_x * dt * dt).astype(dtype)
     # P-bar_pred = A P-bar A^T + Q_x + U (P_s - P_s P_s_pred^-1 P_s) U^T, and the bracket = P_s P_s_pred^-1 Q_s
-    Pb_pred = _sym(A @ Pb @ A.T + Qx + (U_bar * q_s) @ U.T)
-    return pack(x_pred - U_bar @ sg, sg, Pb_pred, _sym(Ps_pred), U_bar)
+    Pb_pred = _sym(_mm(_mm(A, Pb), A.T) + Qx + _mm(U_bar * q_s, U.T))
+    return pack(x_pred - _mv(U_bar, sg), sg, Pb_pred, _sym(Ps_pred), U_bar)
