@@ -58,7 +58,7 @@ class Metrics(NamedTuple):
     crash_time: jnp.ndarray  # () time of the earliest failure (NaN if none) [s]
     monitor_est_err: jnp.ndarray  # (6,) fault_est_err of the passive monitor's sigma_mon (NaN: no monitor)
     monitor_est_err_max: jnp.ndarray  # (6,) fault_est_err_max of the same
-    sat_frac: jnp.ndarray  # () fraction of the alive logged samples whose motor demand leaves [0, f_max]
+    sat_frac: jnp.ndarray  # () fraction of the alive logged samples whose motor demand leaves [f_min, f_max]
 
 
 def event_times(scen: Scenario, horizon: float):

@@ -21,7 +21,11 @@ in float32. The result equals the augmented-state EKF on (X2, sigma) (a test che
 State: one (20, 6) array. Row 0 x-bar, row 1 sigma-hat, rows 2-7 P-bar, rows 8-13 P_sigma, rows 14-19 V.
 In ``sim.rollout`` it holds the prior (predicted) estimate between steps; each step runs ``update`` with
 the measurement at the step's start, the controller uses that posterior over the four RK4 stages, and
-``predict`` then propagates it with the step's stage-1 inputs.
+``predict`` then propagates it with the input the plant integrated over the step: the RK4 average of the
+sent (U_z, U_R). (The stage-1 input alone read sigma6 as about 0.65: the controller acts within a step.)
+Where an input is mostly the loop's reaction to the per-step disturbance (U_psi here), that reaction is
+correlated with the disturbance of the same step and sigma-hat is biased towards 0: a closed-loop
+identification limit, not a numerical one.
 """
 
 from __future__ import annotations
