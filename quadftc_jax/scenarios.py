@@ -95,7 +95,7 @@ def _require(ok, msg):
 
 def _validate_fault(f: Fault, where: str, names, n: int) -> None:
     for name in ("kind", "t0", "severity", "amp", "omega", "phase", "duration"):
-        _require(np.shape(getattr(f, name)) == (n,), f"{where}.{name} must have shape ({n},)")
+        _require(np.shape(getattr(f, name))[-1:] == (n,), f"{where}.{name} must have shape ({n},)")
     kinds = np.asarray(f.kind, dtype=float)
     _require(np.isin(kinds, (0, 1, 2, 3)), f"{where}.kind = {kinds}; expected 0..3 (none, step, sine, ramp)")
     for name in ("t0", "severity", "amp", "omega", "phase", "duration"):
@@ -113,7 +113,8 @@ def _validate_fault(f: Fault, where: str, names, n: int) -> None:
 
 
 def validate_scenario(s: Scenario) -> None:
-    """Raise ValueError naming the field if the scenario is not physical (NaN is refused)."""
+    """Raise ValueError naming the field if the scenario is not physical (NaN is refused). Leaves may
+    carry leading batch axes (a campaign checks all its sampled runs at once)."""
     L = s.load
     fam = np.asarray(L.family, dtype=float)
     _require(np.isin(fam, (0, 1, 2)), f"load.family = {L.family}; expected 0 (exp), 1 (step) or 2 (linear)")
@@ -125,7 +126,7 @@ def validate_scenario(s: Scenario) -> None:
     for name in ("p0", "v0", "noise", "sensor_noise"):
         _require(np.isfinite(np.asarray(getattr(s, name), dtype=float)), f"scenario.{name} must be finite")
     _require(np.asarray(s.noise, dtype=float) >= 0, "noise must be >= 0")
-    _require(np.shape(s.sensor_noise) == (12,), "scenario.sensor_noise must have shape (12,)")
+    _require(np.shape(s.sensor_noise)[-1:] == (12,), "scenario.sensor_noise must have shape (12,)")
     _require(np.asarray(s.sensor_noise, dtype=float) >= 0, "scenario.sensor_noise must be >= 0")
 
 

@@ -34,7 +34,7 @@ def _chunk_fn(cfg):
 
     def one(p, s, k):
         recs, _ = rollout(p, s, k, cfg)
-        return metrics.compute(recs, s, p.ppf, cfg.horizon, has_est)
+        return metrics.compute(recs, s, p.ppf, cfg.horizon, has_est, cfg.monitor != "none")
 
     return jax.jit(jax.vmap(one))
 

@@ -21,7 +21,7 @@ from ..model.reference import reference_at
 from ..params import Params
 from ..pytree import cast_floats, replace
 from ..scenarios import Scenario, get, validate_scenario
-from .spec import AXES, CampaignSpec, Dist
+from .spec import AXES, MOTORS, CampaignSpec, Dist
 
 FAULT_DEFAULTS = {"amp": 0.0, "omega": 0.0, "phase": 0.0, "duration": 1.0}
 
@@ -98,17 +98,18 @@ def build(spec: CampaignSpec, table: dict, params: Params) -> tuple[Scenario, Pa
     """Batched (leading axis B) numpy Scenario and Params of the sampled runs."""
     n = len(next(iter(table.values()))) if table else 1
     scen = _broadcast(get(spec.scenario), n)
-    f = {k: np.array(getattr(scen.fault, k)) for k in ("kind", "t0", "severity", "amp", "omega", "phase",
-                                                          "duration")}
+    names = ("kind", "t0", "severity", "amp", "omega", "phase", "duration")
+    virt = {k: np.array(getattr(scen.fault, k)) for k in names}
+    mot = {k: np.array(getattr(scen.motor_fault, k)) for k in names}
     for j in range(spec.n_faults):
         q = lambda k, default=None, j=j: table.get(f"fault{j}.{k}", default)
-        ch = np.array([CHANNELS.index(c) for c in q("channel")])
-        mask = ch[:, None] == np.arange(6)
         vals = {"kind": np.array([KINDS[k] for k in q("kind")]), "t0": q("t0"), "severity": q("severity", 0.0),
                 **{k: q(k, v) for k, v in FAULT_DEFAULTS.items()}}
-        for k, v in vals.items():
-            f[k] = np.where(mask, np.broadcast_to(np.asarray(v, dtype=f[k].dtype), (n,))[:, None], f[k])
-    scen = replace(scen, fault=replace(scen.fault, **f))
+        for f, labels in ((virt, CHANNELS), (mot, MOTORS)):  # each fault goes on its channel or motor
+            mask = np.asarray(q("channel"))[:, None] == np.asarray(labels)[None, :]
+            for k, v in vals.items():
+                f[k] = np.where(mask, np.broadcast_to(np.asarray(v, dtype=f[k].dtype), (n,))[:, None], f[k])
+    scen = replace(scen, fault=replace(scen.fault, **virt), motor_fault=replace(scen.motor_fault, **mot))
     load = {k: np.asarray(table[f"load.{k}"], dtype=np.float64) for k in ("rho0", "t0", "rate", "rho_end")
             if f"load.{k}" in table}
     if "load.family" in table:

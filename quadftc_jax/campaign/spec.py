@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from ..config import ConfigError, _check_keys, _sim_config
+from ..model.actuators import N_MOTORS
 from ..model.faults import CHANNELS, KINDS
 from ..model.payload import FAMILIES
 from ..params import CONTROLLERS, NFTSMGains, SimConfig, validate_config
@@ -40,7 +41,8 @@ DISTS = {"fixed": ("value",), "uniform": ("low", "high"), "loguniform": ("low", 
 INF = math.inf
 FAULT_KINDS = tuple(k for k in KINDS if k != "none")
 # quantity -> (allowed interval, categories or None); t0 intervals are capped at the horizon later
-FAULT_FIELDS = {"channel": (None, CHANNELS), "kind": (None, FAULT_KINDS), "t0": ((0.0, INF), None),
+MOTORS = tuple(f"motor{i + 1}" for i in range(N_MOTORS))
+FAULT_FIELDS = {"channel": (None, CHANNELS + MOTORS), "kind": (None, FAULT_KINDS), "t0": ((0.0, INF), None),
                 "severity": ((0.0, 1.0), None), "amp": ((0.0, 1.0), None), "omega": ((0.0, INF), None),
                 "phase": ((-INF, INF), None), "duration": ((1e-6, INF), None)}
 LOAD_FIELDS = {"family": (None, tuple(FAMILIES)), "rho0": ((0.0, INF), None), "t0": ((0.0, INF), None),
@@ -182,7 +184,7 @@ def _gain_dists(table: dict) -> list[Dist]:
     return out
 
 
-def _vary(table: dict, horizon: float) -> tuple[list[Dist], int]:
+def _vary(table: dict, horizon: float, actuators: str) -> tuple[list[Dist], int]:
     _check_keys(table, {"fault", "load", "noise", "p0_offset", "gains"}, "vary.")
     dists: list[Dist] = []
     faults = table.get("fault", [])
@@ -194,18 +196,18 @@ def _vary(table: dict, horizon: float) -> tuple[list[Dist], int]:
         if "channel" not in ft:
             raise ConfigError(f"vary.fault[{n}].channel is required")
         ft = {"kind": "step", **ft}
-        for k, leaf in ft.items():
-            interval, cats = FAULT_FIELDS[k]
-            if k == "t0":
-                interval = (0.0, horizon)
-            dists.append(_dist(f"fault{n}.{k}", leaf, interval, cats, f"vary.fault[{n}].{k}"))
-        kinds = dists[-len(ft)].values  # "kind" is the entry's first key
+        mine = {k: _dist(f"fault{n}.{k}", leaf, (0.0, horizon) if k == "t0" else FAULT_FIELDS[k][0],
+                         FAULT_FIELDS[k][1], f"vary.fault[{n}].{k}") for k, leaf in ft.items()}
+        dists += mine.values()
+        kinds = mine["kind"].values
         for kind, need in (("sine", ("amp", "omega")), ("ramp", ("duration",))):
             missing = [k for k in need if k not in ft]
             if kind in kinds and missing:
                 raise ConfigError(f"vary.fault[{n}] can be a {kind}: give {', '.join(missing)}")
         if "t0" not in ft:
             raise ConfigError(f"vary.fault[{n}].t0 (onset) is required")
+        if set(mine["channel"].values) & set(MOTORS) and actuators != "motors":
+            raise ConfigError(f"vary.fault[{n}].channel can be a motor: set sim.actuators = \"motors\"")
     if "load" in table:
         _check_keys(table["load"], LOAD_FIELDS, "vary.load.")
         for k, leaf in table["load"].items():
@@ -246,7 +248,7 @@ def from_dict(d: dict, runs: int | None = None, controllers: list[str] | None = 
         validate_config(sim)
     except ValueError as e:
         raise ConfigError(f"sim: {e}") from e
-    dists, n_faults = _vary(d.get("vary", {}), sim.horizon)
+    dists, n_faults = _vary(d.get("vary", {}), sim.horizon, sim.actuators)
     cells = int(np.prod([len(x.values) for x in dists if x.kind == "grid"])) if dists else 1
     repeats = c.get("repeats", 1)
     if not isinstance(repeats, int) or repeats < 1:

@@ -61,3 +61,18 @@ def test_build_puts_each_fault_on_its_channel_over_the_base_scenario():
     np.testing.assert_array_equal(p.nftsm.k1[:, 2], t["gains.nftsm.k1.z"])
     np.testing.assert_array_equal(p.nftsm.k1[:, 0], 0.1)
     np.testing.assert_array_equal(scen.noise[:, 4], t["noise"])
+
+
+def test_motor_faults_go_on_the_motor_layer():
+    vary = {"fault": [{"channel": {"dist": "choice", "values": ["motor1", "motor4", "phi"]}, "severity": 0.4,
+                       "t0": 3.0}]}
+    s = from_dict({"campaign": {"runs": 30}, "sim": {"horizon": 5.0, "actuators": "motors"}, "vary": vary})
+    t = sample(s, np.arange(30))
+    scen, _ = build(s, t, Params.paper())
+    for i, ch in enumerate(t["fault0.channel"]):
+        motor = {"motor1": 0, "motor4": 3}.get(ch)
+        assert (scen.motor_fault.kind[i] != 0).sum() == (motor is not None)
+        if motor is not None:
+            assert scen.motor_fault.severity[i, motor] == 0.4 and scen.fault.kind[i, 3] == KINDS["step"]
+        else:  # phi: the sampled fault replaces the paper's phi step
+            assert scen.fault.severity[i, 3] == 0.4 and scen.fault.t0[i, 3] == 3.0

@@ -36,6 +36,7 @@ def spec(vary=None, **campaign):
     ({"campaign": {"controllers": ["pid"]}}, "controllers"),
     ({"campaign": {"runs": 0}}, "runs"),
     ({"sim": {"dt": 0.1}}, "dt"),
+    ({"vary": {"fault": [{**FAULT, "channel": {"dist": "choice", "values": ["x", "motor4"]}}]}}, "sim.actuators"),
 ])
 def test_impossible_configs_are_refused_with_the_field_named(d, msg):
     with pytest.raises(ConfigError, match=re.escape(msg)):
