@@ -30,7 +30,8 @@ ATT = CHANNELS[3:]
 LABELS = {"settle_pos": AXES, "settle_att": ATT, "rms_pos": AXES, "rms_att": ATT, "event_t": EVENT_LABELS,
           "event_peak_pos": (EVENT_LABELS, AXES), "event_peak_att": (EVENT_LABELS, ATT),
           "event_recovery_pos": EVENT_LABELS, "event_recovery_att": EVENT_LABELS, "ppf_ratio": AXES,
-          "fault_est_err": CHANNELS, "fault_est_err_max": CHANNELS, "fault_est_time": CHANNELS, "max_U_R": ATT}
+          "fault_est_err": CHANNELS, "fault_est_err_max": CHANNELS, "fault_est_time": CHANNELS, "max_U_R": ATT,
+          "monitor_est_err": CHANNELS, "monitor_est_err_max": CHANNELS}
 # derived one-number-per-run columns (the ones summarised and plotted first)
 HEADLINE = ("ppf_ratio_max", "rms_pos_norm", "rms_att_norm", "recovery_pos_max", "max_U_R_max", "crash_time")
 
@@ -94,6 +95,8 @@ def flatten(m: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
             continue
         lab = LABELS.get(k)
         if lab is None:
+            if np.ndim(v) != 1:
+                raise ValueError(f"metric {k} of shape {np.shape(v)[1:]} needs column labels in results.LABELS")
             cols[k] = v
         elif isinstance(lab, tuple) and isinstance(lab[0], tuple):
             for i, e in enumerate(lab[0]):

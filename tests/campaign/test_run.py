@@ -32,11 +32,12 @@ def test_kill_9_then_resume_on_two_devices_gives_identical_results(cfg, referenc
     p = _cli(cfg, "--out", out, "--chunk", "2", "--devices", "1")
     chunks = os.path.join(out, "chunks", "anftsmc")
     t0 = time.time()
-    while not (os.path.isdir(chunks) and os.listdir(chunks)) and p.poll() is None and time.time() - t0 < 300:
+    finished = lambda: [f for f in os.listdir(chunks) if f.endswith(".npz")] if os.path.isdir(chunks) else []
+    while not finished() and p.poll() is None and time.time() - t0 < 300:
         time.sleep(0.005)
     p.send_signal(signal.SIGKILL)
     p.wait()
-    n_done = len([f for f in os.listdir(chunks) if f.endswith(".npz")])
+    n_done = len(finished())  # a temp file caught mid-write is not a chunk
     assert 0 < n_done < RUNS // 2, "the kill should land mid-campaign"
     assert not os.path.exists(os.path.join(out, "runs.csv"))
     r = _cli(cfg, "--out", out, "--resume", "--devices", "2")
