@@ -136,7 +136,8 @@ class Params:
 
 
 CONTROLLERS = ("anftsmc", "asmc")
-SIGNS = ("tanh", "exact")
+SIGNS = ("tanh", "exact", "sqrt")
+REMATS = ("none", "step", "block")
 OBSERVER_MODELS = ("true", "adaptive")
 PLANTS = ("coupled", "decoupled")
 ESTIMATORS = ("rbf", "none")
@@ -151,7 +152,9 @@ class SimConfig:
     horizon: float = static(25.0)  # simulated time [s]
     log_every: int = static(10)  # record every k-th step
     controller: str = static("anftsmc")  # "anftsmc" | "asmc"
-    sign: str = static("tanh")  # "tanh" (boundary layer, §10) | "exact"
+    sign: str = static("tanh")  # "tanh" (boundary layer, §10) | "exact" | "sqrt" (s/sqrt(s^2+eps^2))
+    pow_eps: float = static(0.0)  # 0: plain |x|^a sign(x); > 0: smooth powers with this layer (tuning)
+    remat: str = static("none")  # jax.checkpoint for gradients: "none" | "step" | "block" (log_every steps)
     estimator: str = static("rbf")  # ANFTSMC's fault estimator: "rbf" | "none" (sigma-hat = 1)
     observer_model: str = static("true")  # m, J used by the observer: "true" | "adaptive" (§8)
     plant: str = static("coupled")  # "coupled" | "decoupled" (U1..U3 act directly, §11.1)
@@ -181,7 +184,7 @@ def validate_config(cfg: SimConfig) -> None:
     """Raise ValueError naming the field if the static config is invalid."""
     for name, allowed in (("controller", CONTROLLERS), ("sign", SIGNS), ("estimator", ESTIMATORS),
                           ("observer_model", OBSERVER_MODELS), ("plant", PLANTS),
-                          ("yaw_source", ("measured", "desired")), ("dtype", DTYPES)):
+                          ("yaw_source", ("measured", "desired")), ("dtype", DTYPES), ("remat", REMATS)):
         if getattr(cfg, name) not in allowed:
             raise ValueError(f"config.{name} = {getattr(cfg, name)!r}; expected one of {allowed}")
     if not (0 < cfg.dt <= MAX_DT):
@@ -196,6 +199,8 @@ def validate_config(cfg: SimConfig) -> None:
         raise ValueError(f"config.log_every = {cfg.log_every} must divide the {cfg.n_steps} steps")
     if not (cfg.filter_wn > 0 and cfg.filter_zeta > 0 and cfg.filter_wn * cfg.dt < 0.5):
         raise ValueError("config.filter_wn, filter_zeta must be > 0 with filter_wn*dt < 0.5")
+    if not (isinstance(cfg.pow_eps, (int, float)) and cfg.pow_eps >= 0):
+        raise ValueError(f"config.pow_eps = {cfg.pow_eps!r}; must be a number >= 0")
     if not (0 < cfg.tilt_clip < math.pi / 2):
         raise ValueError("config.tilt_clip must be in (0, pi/2) rad")
 

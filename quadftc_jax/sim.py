@@ -16,7 +16,7 @@ from .control.asmc import asmc_attitude, asmc_position
 from .control.extraction import command_filter_rhs, extract
 from .control.nftsm import attitude_law, position_law, sliding_terms, split_gains
 from .control.ppf import funnel, transform
-from .control.surrogate import SIGN_FUNCTIONS
+from .control.surrogate import PLAIN, SIGN_FUNCTIONS, smooth_powers
 from .estimation.rbf_observer import estimates, observer_init, observer_rhs
 from .model.disturbance import disturbance, noise_seed
 from .model.dynamics import inertia_ratios, mass_inertia, plant_rhs, thrust_axis
@@ -134,7 +134,7 @@ def derivative(state: State, exo: Exo, d, params: Params, scen: Scenario, nomina
         # the attitude error depends on the state only (filter + Theta), so all six channels'
         # fractional powers and signs are evaluated together
         terms = sliding_terms(jnp.concatenate([tr[0], ea]), jnp.concatenate([tr[1] * tr[2], ea_dot]),
-                              params.nftsm, sign_fn)
+                              params.nftsm, sign_fn, smooth_powers(cfg.pow_eps) if cfg.pow_eps else PLAIN)
         U, m_hat_dot = position_law(tr, tuple(v[:3] for v in terms), a_d, m_hat, sigma_hat[:3], d_hat[:3],
                                     grav, g_pos)
         m_hat_dot = _project(m_hat, m_hat_dot, params.nftsm.m_bounds[0], params.nftsm.m_bounds[1])
@@ -241,6 +241,9 @@ def rollout(params: Params, scen: Scenario, key, cfg: SimConfig):
         new = jax.tree_util.tree_map(lambda a, b: jnp.where(keep, a, b), new, state)
         return (new, keep), rec._replace(alive=alive)
 
+    if cfg.remat == "step":
+        step = jax.checkpoint(step)
+
     def block(carry, b):
         i0 = b * k
         carry, rec = step(carry, i0)
@@ -248,6 +251,8 @@ def rollout(params: Params, scen: Scenario, key, cfg: SimConfig):
             carry, _ = jax.lax.scan(lambda c, j: (step(c, i0 + j)[0], None), carry, jnp.arange(1, k))
         return carry, rec
 
+    if cfg.remat == "block":
+        block = jax.checkpoint(block)
     init = (initial_state(params, scen, cfg), jnp.array(True))
     (final, _), recs = jax.lax.scan(block, init, jnp.arange(cfg.n_records))
     return recs, final

@@ -11,7 +11,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 
 from ..model.dynamics import gyro
-from .surrogate import apow, spow
+from .surrogate import PLAIN, Powers
 
 
 class ChannelGains(NamedTuple):
@@ -34,16 +34,16 @@ def split_gains(n):
     return pick(slice(0, 3)), pick(slice(3, 6))
 
 
-def surface(x, x_dot, g: ChannelGains):
+def surface(x, x_dot, g: ChannelGains, pw: Powers = PLAIN):
     """S = x + k1 spow(x, alpha) + k2 spow(x-dot, beta) (eq 21 with x = eta, eq 32 with x = e)."""
-    return x + g.k1 * spow(x, g.alpha) + g.k2 * spow(x_dot, g.beta)
+    return x + g.k1 * pw.spow(x, g.alpha) + g.k2 * pw.spow(x_dot, g.beta)
 
 
-def nonsingular_term(x, x_dot, g: ChannelGains):
+def nonsingular_term(x, x_dot, g: ChannelGains, pw: Powers = PLAIN):
     """-spow(x-dot, 2-beta)(1 + alpha k1 |x|^{alpha-1})/(beta k2): the equivalent term of eqs 24/33
     with x-dot/|x-dot|^{beta-1} rewritten as spow(x-dot, 2-beta), finite at x-dot = 0 [D1b, D7]."""
-    lin = 1.0 + g.alpha * g.k1 * apow(x, g.alpha - 1.0)
-    return -spow(x_dot, 2.0 - g.beta) * lin / (g.beta * g.k2)
+    lin = 1.0 + g.alpha * g.k1 * pw.apow(x, g.alpha - 1.0)
+    return -pw.spow(x_dot, 2.0 - g.beta) * lin / (g.beta * g.k2)
 
 
 def reaching_term(S, g: ChannelGains, sign_fn):
@@ -51,14 +51,14 @@ def reaching_term(S, g: ChannelGains, sign_fn):
     return -(g.q * S + g.p * sign_fn(S, g.eps))
 
 
-def sliding_terms(x, x_dot, g, sign_fn):
+def sliding_terms(x, x_dot, g, sign_fn, pw: Powers = PLAIN):
     """(S, nonsingular term, |x-dot|^{beta-1}, reaching term) for x = eta (position) or e (attitude).
 
     ``g`` has fields alpha, beta, k1, k2, q, p, eps of the same shape as x (ChannelGains or the full
-    (6,) NFTSMGains).
+    (6,) NFTSMGains). ``pw``: the fractional powers (``surrogate.PLAIN`` or ``smooth_powers``).
     """
-    S = surface(x, x_dot, g)
-    return S, nonsingular_term(x, x_dot, g), apow(x_dot, g.beta - 1.0), reaching_term(S, g, sign_fn)
+    S = surface(x, x_dot, g, pw)
+    return S, nonsingular_term(x, x_dot, g, pw), pw.apow(x_dot, g.beta - 1.0), reaching_term(S, g, sign_fn)
 
 
 def position_law(tr, terms, a_d, m_hat, sigma_hat, d_hat, grav, g: ChannelGains):

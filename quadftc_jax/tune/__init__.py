@@ -1,0 +1,1 @@
+"""Gain tuning by gradient descent through the closed loop (optax), with held-out validation."""

@@ -1,0 +1,142 @@
+"""The optax loop: optimiser by name, global-norm clipping, learning-rate schedule, eps annealing,
+skipped non-finite steps, checkpoints and a bit-for-bit resume."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from .engine import loss_and_grad
+
+SCHEDULES = ("constant", "cosine", "exponential", "warmup_cosine")
+MAX_CONSECUTIVE_SKIPS = 5
+
+
+def make_optimizer(name: str, learning_rate: float, schedule: str, steps: int, clip_norm: float):
+    """optax.<name>(learning_rate=schedule), after clip_by_global_norm(clip_norm) if clip_norm > 0."""
+    fn = getattr(optax, name, None) if isinstance(name, str) and not name.startswith("_") else None
+    if not callable(fn):
+        raise ValueError(f"optimizer.name = {name!r} is not an optax optimiser (e.g. adam, adamw, sgd, lion, rmsprop)")
+    if not (isinstance(learning_rate, (int, float)) and np.isfinite(learning_rate) and learning_rate > 0):
+        raise ValueError(f"optimizer.learning_rate = {learning_rate!r} must be a finite number > 0")
+    if schedule not in SCHEDULES:
+        raise ValueError(f"optimizer.schedule = {schedule!r}; expected one of {SCHEDULES}")
+    lr = {"constant": lambda: learning_rate,
+          "cosine": lambda: optax.cosine_decay_schedule(learning_rate, max(steps, 1), alpha=0.1),
+          "exponential": lambda: optax.exponential_decay(learning_rate, max(steps, 1), decay_rate=0.1),
+          "warmup_cosine": lambda: optax.warmup_cosine_decay_schedule(0.0, learning_rate, max(steps // 10, 1),
+                                                                      max(steps, 2), end_value=0.1 * learning_rate),
+          }[schedule]()
+    try:
+        opt = fn(learning_rate=lr)
+    except TypeError as e:
+        raise ValueError(f"optimizer.name = {name!r}: optax.{name}(learning_rate=...) failed ({e})") from e
+    if not isinstance(opt, optax.GradientTransformation):
+        raise ValueError(f"optimizer.name = {name!r} is not an optax optimiser")
+    return optax.chain(optax.clip_by_global_norm(clip_norm), opt) if clip_norm > 0 else opt
+
+
+def eps_scale(step: int, start: float, anneal_steps: int) -> float:
+    """Boundary-layer factor at a step: linear from ``start`` to 1 over ``anneal_steps`` steps, then 1."""
+    if anneal_steps <= 0:
+        return 1.0
+    return 1.0 + (start - 1.0) * max(0.0, 1.0 - step / anneal_steps)
+
+
+@dataclass
+class TrainState:
+    """Everything a resume needs: the iterate, the optimiser state, the step and the history."""
+
+    u: dict
+    opt_state: object
+    step: int = 0
+    history: list = field(default_factory=list)  # one dict per step
+    skipped: list = field(default_factory=list)  # steps whose loss or gradient was non-finite
+    info: dict = field(default_factory=dict)  # run-level facts to keep across a resume (JSON-able)
+
+
+def save_checkpoint(path: str, st: TrainState, fingerprint: str) -> None:
+    """Atomic npz: leaves of u and of the optimiser state (exact dtypes), step, history, config fingerprint."""
+    leaves = jax.tree_util.tree_leaves((st.u, st.opt_state))
+    arrays = {f"leaf_{i:04d}": np.asarray(x) for i, x in enumerate(leaves)}
+    meta = json.dumps({"step": st.step, "history": st.history, "skipped": st.skipped, "info": st.info,
+                       "fingerprint": fingerprint})
+    tmp = path + ".tmp.npz"
+    np.savez(tmp, meta=np.array(meta), **arrays)
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path: str, template: TrainState, fingerprint: str) -> TrainState:
+    """The state saved by ``save_checkpoint``; refuses a checkpoint written under another config."""
+    with np.load(path) as z:
+        meta = json.loads(str(z["meta"]))
+        if meta["fingerprint"] != fingerprint:
+            raise ValueError(f"{path} was written by a different tune config; refusing to resume "
+                             "(start afresh without --resume, or in another --out folder)")
+        leaves = [z[f"leaf_{i:04d}"] for i in range(len([k for k in z.files if k.startswith("leaf_")]))]
+    treedef = jax.tree_util.tree_structure((template.u, template.opt_state))
+    if treedef.num_leaves != len(leaves):
+        raise ValueError(f"{path}: checkpoint does not match this problem's parameters")
+    u, opt_state = jax.tree_util.tree_unflatten(treedef, [jnp.asarray(x) for x in leaves])
+    return TrainState(u, opt_state, meta["step"], meta["history"], meta["skipped"], meta["info"])
+
+
+def _all_finite(tree) -> bool:
+    return all(bool(jnp.all(jnp.isfinite(x))) for x in jax.tree_util.tree_leaves(tree))
+
+
+def train(st: TrainState, opt, problem, steps: int, eps_start: float, anneal_steps: int, runs_per_grad: float,
+          checkpoint=None, checkpoint_every: int = 0, on_step=None, stream=sys.stdout) -> TrainState:
+    """Run the optax loop from ``st.step`` to ``steps``. ``problem`` has data, scen, keys, cfg, spec, n_runs.
+
+    A step whose loss or gradient is non-finite is skipped (the iterate and optimiser state stay) and
+    recorded in ``st.skipped``; after MAX_CONSECUTIVE_SKIPS in a row a ValueError names the learning rate.
+    ``checkpoint(st)`` is called every ``checkpoint_every`` steps and at the end.
+    """
+    update = jax.jit(lambda u, s, g: opt.update(g, s, u))
+    consecutive = 0
+    while st.step < steps:
+        k = st.step
+        t0 = time.perf_counter()
+        scale = eps_scale(k, eps_start, anneal_steps)
+        out = loss_and_grad(st.u, jnp.asarray(scale, problem.dtype), problem.data, problem.scen, problem.keys,
+                            problem.cfg, problem.spec)
+        loss, gnorm = float(out.loss), float(optax.global_norm(out.grad))
+        n_bad = int(problem.n_runs - np.sum(np.asarray(out.ok)))
+        skipped = not (np.isfinite(loss) and np.isfinite(gnorm))
+        if not skipped:
+            updates, new_state = update(st.u, st.opt_state, out.grad)
+            new_u = optax.apply_updates(st.u, updates)
+            skipped = not _all_finite(new_u)
+        if skipped:
+            st.skipped.append(k)
+            consecutive += 1
+            if consecutive >= MAX_CONSECUTIVE_SKIPS:
+                raise ValueError(f"steps {st.skipped[-consecutive:]} gave a non-finite loss or gradient in a row; "
+                                 "lower optimizer.learning_rate (or clip_norm)")
+        else:
+            st.u, st.opt_state, consecutive = new_u, new_state, 0
+        st.step = k + 1
+        dt = time.perf_counter() - t0
+        rec = {"step": k, "loss": loss if np.isfinite(loss) else None, "grad_norm": gnorm if np.isfinite(gnorm) else None,
+               "eps_scale": scale, "bad_runs": n_bad, "skipped": skipped, "s_per_step": dt,
+               "runs": (k + 1) * problem.n_runs * runs_per_grad,
+               "terms": np.asarray(out.terms, dtype=np.float64).mean(0).tolist()}
+        st.history.append(rec)
+        if on_step is not None:
+            on_step(st, rec)
+        if stream is not None:
+            print(f"\rstep {k + 1:4d}/{steps}  loss {loss:10.5g}  |grad| {gnorm:9.3g}  {dt:6.2f} s/step"
+                  f"{'  SKIPPED (non-finite)' if skipped else ''}{f'  {n_bad} run(s) dropped' if n_bad else ''}",
+                  file=stream, flush=True)
+        if checkpoint is not None and checkpoint_every and (st.step % checkpoint_every == 0 or st.step == steps):
+            checkpoint(st)
+    return st

@@ -1,0 +1,76 @@
+"""The tuning objective: per-run cost terms from a logged trajectory, and the batch aggregate (mean or CVaR).
+
+Terms of one run (time means over the logged samples, so they compare across horizons):
+  0 pos     mean_t w(t) |e_pos|^2 [m^2]                 w(t) = (p + 1)(t/H)^p, p = ``time_power`` (0: flat)
+  1 att     mean_t w(t) |e_att|^2 [rad^2]
+  2 effort  mean_t |U_R|^2 [N^2 m^2]
+  3 chatter (sum_t |dU_R| + |dUz|) / H, the total variation of the inputs per second [N m/s, N/s]
+  4 ppf     mean_t sum_axes relu(r - r0)^2 / (1 - r0)^2, r = |e|/(kappa mu) (1 at the funnel edge)
+  5 crash   1 if the run crashed (non-finite, tilt > 75 deg or r >= 1: ``metrics.CRASH_REASONS``), else 0
+The cost is sum_k weight_k term_k / norm_k, where norm is each term's value for the initial gains on the
+training set (terms 0-3; 1 for ppf and crash), so the initial gains cost about sum(weights[:4]).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..control.ppf import ratio
+from ..metrics import TILT_LIMIT
+
+TERMS = ("pos", "att", "effort", "chatter", "ppf", "crash")
+AGGREGATES = ("mean", "cvar")
+
+
+class ObjectiveSpec(NamedTuple):
+    """Static settings of the objective (hashable: part of the compile key)."""
+
+    time_power: float = 0.0
+    ppf_start: float = 0.8  # r0: the barrier starts at this fraction of the funnel
+    aggregate: str = "mean"  # "mean" | "cvar"
+    cvar_frac: float = 0.25  # CVaR: mean of the worst ceil(frac * B) runs
+
+
+def terms(rec, ppf, horizon: float, spec: ObjectiveSpec):
+    """(6,) cost terms of one run (see the module docstring) from its Record (stacked over T)."""
+    t = rec.t
+    p = spec.time_power
+    w = (p + 1.0) * (t / horizon) ** p if p else jnp.ones_like(t)
+    pos = jnp.mean(w * jnp.sum(rec.e_pos**2, -1))
+    att = jnp.mean(w * jnp.sum(rec.e_att**2, -1))
+    effort = jnp.mean(jnp.sum(rec.U_R**2, -1))
+    chatter = (jnp.sum(jnp.abs(jnp.diff(rec.U_R, axis=0))) + jnp.sum(jnp.abs(jnp.diff(rec.Uz)))) / horizon
+    r = ratio(ppf, rec.e_pos, rec.mu)
+    r0 = spec.ppf_start
+    barrier = jnp.mean(jnp.sum(jax.nn.relu(r - r0) ** 2, -1)) / (1.0 - r0) ** 2
+    tilt = jnp.max(jnp.abs(rec.att[:, :2])) > TILT_LIMIT
+    crashed = (~rec.alive[-1]) | tilt | (jnp.max(r) >= 1.0)
+    return jnp.stack([pos, att, effort, chatter, barrier, crashed.astype(t.dtype)])
+
+
+def cost(term_values, weights, norm):
+    """Scalar cost of one run from its (6,) terms, (6,) weights and (6,) normalisers."""
+    return jnp.sum(weights * term_values / norm)
+
+
+def aggregate(costs, spec: ObjectiveSpec):
+    """Mean, or CVaR (mean of the worst ceil(cvar_frac * B) runs), of the (B,) run costs."""
+    if spec.aggregate == "mean":
+        return jnp.mean(costs)
+    return jnp.mean(jax.lax.top_k(costs, worst_count(costs.shape[0], spec.cvar_frac))[0])
+
+
+def worst_count(n: int, frac: float) -> int:
+    """ceil(frac * n), at least 1: the number of runs in a CVaR tail."""
+    return max(1, math.ceil(frac * n - 1e-9))
+
+
+def cvar(costs, frac):
+    """CVaR of a host array of costs (the mean of the worst ceil(frac * n))."""
+    c = np.sort(np.asarray(costs, dtype=np.float64))[::-1]
+    return float(np.mean(c[:worst_count(len(c), frac)]))
