@@ -1,4 +1,4 @@
-"""`quadftc` command line: reproduce | simulate."""
+"""`quadftc` command line: reproduce | simulate | tune."""
 
 from __future__ import annotations
 
@@ -17,6 +17,8 @@ from .pytree import replace
 from .scenarios import SCENARIOS, get, with_noise
 from .sim import simulate
 
+DEFAULT_TUNE = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "sweeps",
+                            "tune_paper.toml")
 NPZ_FIELDS = ("t", "pos", "vel", "att", "omega", "e_pos", "e_att", "att_ref", "U", "Uz", "U_R", "sigma",
               "sigma_hat", "m", "m_hat", "J", "J_hat", "mu", "S", "d_hat", "alive")
 
@@ -97,6 +99,16 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def cmd_tune(args) -> int:
+    from .tune.run import tune
+
+    r = tune(args.config, args.out, resume=args.resume, stream=sys.stdout)
+    t = r["targets"]
+    print(f"held-out mean cost (deployed sign): {100 * t['mean_cost_reduction_deployed']:.1f}% below the initial "
+          f"gains; wrote gains.toml, report.json, report.md and plots to {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="quadftc", description="ANFTSMC quadrotor fault-tolerant control in JAX")
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -121,6 +133,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--gains", help="gains file (TOML [group] tables, as written by `quadftc tune`) over the config's")
     s.add_argument("--out", default="results/simulate")
     s.set_defaults(func=cmd_simulate)
+    t = sub.add_parser("tune", help="tune the ANFTSMC gains by gradient descent through the simulation (optax)")
+    t.add_argument("config", nargs="?", default=DEFAULT_TUNE, help=f"tune config TOML (default {DEFAULT_TUNE})")
+    t.add_argument("--out", default="results/tune")
+    t.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.npz (same config)")
+    t.set_defaults(func=cmd_tune)
     return p
 
 

@@ -23,12 +23,10 @@ MAX_CONSECUTIVE_SKIPS = 5
 def make_optimizer(name: str, learning_rate: float, schedule: str, steps: int, clip_norm: float):
     """optax.<name>(learning_rate=schedule), after clip_by_global_norm(clip_norm) if clip_norm > 0."""
     fn = getattr(optax, name, None) if isinstance(name, str) and not name.startswith("_") else None
-    if not callable(fn):
-        raise ValueError(f"optimizer.name = {name!r} is not an optax optimiser (e.g. adam, adamw, sgd, lion, rmsprop)")
-    if not (isinstance(learning_rate, (int, float)) and np.isfinite(learning_rate) and learning_rate > 0):
-        raise ValueError(f"optimizer.learning_rate = {learning_rate!r} must be a finite number > 0")
-    if schedule not in SCHEDULES:
-        raise ValueError(f"optimizer.schedule = {schedule!r}; expected one of {SCHEDULES}")
+    _require(callable(fn), f"optimizer.name = {name!r} is not an optax optimiser (e.g. adam, adamw, sgd, lion)")
+    _require(isinstance(learning_rate, (int, float)) and np.isfinite(learning_rate) and learning_rate > 0,
+             f"optimizer.learning_rate = {learning_rate!r} must be a finite number > 0")
+    _require(schedule in SCHEDULES, f"optimizer.schedule = {schedule!r}; expected one of {SCHEDULES}")
     lr = {"constant": lambda: learning_rate,
           "cosine": lambda: optax.cosine_decay_schedule(learning_rate, max(steps, 1), alpha=0.1),
           "exponential": lambda: optax.exponential_decay(learning_rate, max(steps, 1), decay_rate=0.1),
@@ -39,9 +37,13 @@ def make_optimizer(name: str, learning_rate: float, schedule: str, steps: int, c
         opt = fn(learning_rate=lr)
     except TypeError as e:
         raise ValueError(f"optimizer.name = {name!r}: optax.{name}(learning_rate=...) failed ({e})") from e
-    if not isinstance(opt, optax.GradientTransformation):
-        raise ValueError(f"optimizer.name = {name!r} is not an optax optimiser")
+    _require(isinstance(opt, optax.GradientTransformation), f"optimizer.name = {name!r} is not an optax optimiser")
     return optax.chain(optax.clip_by_global_norm(clip_norm), opt) if clip_norm > 0 else opt
+
+
+def _require(ok, msg):
+    if not ok:
+        raise ValueError(msg)
 
 
 def eps_scale(step: int, start: float, anneal_steps: int) -> float:

@@ -10,8 +10,10 @@ import tomllib
 
 from .. import config as runconfig
 from ..config import ConfigError
+from ..params import validate_params
+from .loop import make_optimizer
 from .objective import AGGREGATES, TERMS, ObjectiveSpec
-from .reparam import TUNABLE
+from .reparam import TUNABLE, check_bounds
 from .sampler import check_sample
 
 SECTIONS = {"base", "train", "heldout", "sample", "objective", "optimizer", "gains", "gradient_free"}
@@ -125,6 +127,7 @@ def from_dict(d: dict) -> TuneConfig:
                                   "steps": 20, "checkpoint_every": 5})
     if not opt["steps"] >= 1 or not opt["checkpoint_every"] >= 0 or not opt["clip_norm"] >= 0:
         raise ConfigError("optimizer.steps must be >= 1, checkpoint_every >= 0, clip_norm >= 0")
+    make_optimizer(opt["name"], opt["learning_rate"], opt["schedule"], opt["steps"], opt["clip_norm"])
     gains = _table(d, "gains", {"free": list(TUNABLE), "bounds": {}})
     free = gains["free"]
     if not isinstance(free, list) or not free or any(n not in TUNABLE for n in free) or len(set(free)) != len(free):
@@ -142,6 +145,14 @@ def from_dict(d: dict) -> TuneConfig:
     if rpg != "measured" and (isinstance(rpg, bool) or not isinstance(rpg, (int, float)) or rpg < 1):
         raise ConfigError(f"gradient_free.runs_per_gradient = {rpg!r}; expected \"measured\" or a number >= 1")
     ordered = tuple(n for n in TUNABLE if n in free)
+    try:
+        validate_params(params)
+    except ValueError as e:
+        raise ConfigError(f"base.gains: {e}") from e
+    try:
+        check_bounds(ordered, bounds, params.nftsm)
+    except ValueError as e:
+        raise ConfigError(f"gains: {e}") from e
     return TuneConfig(raw=d, scen=scen, params=params, cfg=cfg, seed=seed, train=train, heldout=heldout,
                       sample=sample, heldout_sample={**sample, **heldout["sample"]},
                       weights=tuple(float(weights[k]) for k in TERMS), spec=spec, optimizer=opt, free=ordered,

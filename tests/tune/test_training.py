@@ -1,0 +1,74 @@
+"""The optax loop: a few steps lower the loss, non-finite steps are skipped, resume is bit-for-bit."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from quadftc_jax.tune.loop import TrainState, load_checkpoint, make_optimizer, save_checkpoint, train
+
+
+def _opt(p, steps=4):
+    o = p.tc.optimizer
+    return make_optimizer(o["name"], o["learning_rate"], o["schedule"], steps, o["clip_norm"])
+
+
+def _leaves(st):
+    return [np.asarray(x) for x in jax.tree_util.tree_leaves((st.u, st.opt_state))]
+
+
+def test_a_few_steps_lower_the_training_loss(tiny_problem):
+    p = tiny_problem
+    with jax.enable_x64(True):
+        opt = _opt(p)
+        st = train(TrainState(p.u0, opt.init(p.u0)), opt, p, 4, 1.0, 0, 2, stream=None)
+    losses = [h["loss"] for h in st.history]
+    assert losses[-1] < losses[0]
+    assert not st.skipped and all(h["bad_runs"] == 0 for h in st.history)  # no NaN gradient on any run
+
+
+def test_resume_is_bit_for_bit(tiny_problem, tmp_path):
+    p = tiny_problem
+    path = str(tmp_path / "checkpoint.npz")
+    with jax.enable_x64(True):
+        opt = _opt(p)
+        fresh = lambda: TrainState(p.u0, opt.init(p.u0))
+        straight = train(fresh(), opt, p, 4, 2.0, 2, 2, stream=None)
+        first = train(fresh(), opt, p, 2, 2.0, 2, 2, stream=None)
+        save_checkpoint(path, first, "fp")
+        with pytest.raises(ValueError, match="different tune config"):
+            load_checkpoint(path, fresh(), "other")
+        resumed = train(load_checkpoint(path, fresh(), "fp"), opt, p, 4, 2.0, 2, 2, stream=None)
+    for a, b in zip(_leaves(straight), _leaves(resumed), strict=True):
+        assert a.dtype == b.dtype and np.array_equal(a, b)
+    assert [h["loss"] for h in straight.history] == [h["loss"] for h in resumed.history]
+
+
+def test_non_finite_steps_are_skipped_and_never_written(tiny_problem):
+    p = tiny_problem
+    with jax.enable_x64(True):
+        bad = p.__class__(**{**p.__dict__, "data": p.data._replace(weights=p.data.weights.at[0].set(jnp.nan))})
+        opt = _opt(p)
+        st = TrainState(p.u0, opt.init(p.u0))
+        with pytest.raises(ValueError, match="learning_rate"):
+            train(st, opt, bad, 10, 1.0, 0, 2, stream=None)
+    assert st.skipped == [0, 1, 2, 3, 4]
+    for a, b in zip(jax.tree_util.tree_leaves(st.u), jax.tree_util.tree_leaves(p.u0), strict=True):
+        assert np.array_equal(np.asarray(a), np.asarray(b))
+
+
+@pytest.mark.parametrize("kw, match", [({"name": "adamx"}, "optimizer.name"), ({"name": "sgd", "learning_rate": -1.0},
+                                                                               "learning_rate"),
+                                       ({"schedule": "step"}, "schedule")])
+def test_bad_optimiser_settings(kw, match):
+    args = {"name": "adam", "learning_rate": 0.1, "schedule": "constant", "steps": 3, "clip_norm": 1.0, **kw}
+    with pytest.raises(ValueError, match=match):
+        make_optimizer(**args)
+
+
+@pytest.mark.parametrize("name", ["adam", "sgd", "lion", "adamw"])
+def test_any_optax_optimiser_by_name(name):
+    opt = make_optimizer(name, 0.1, "cosine", 10, 1.0)
+    u = {"k1": jnp.ones(6)}
+    upd, _ = opt.update({"k1": jnp.ones(6)}, opt.init(u), u)
+    assert np.all(np.asarray(upd["k1"]) < 0)
