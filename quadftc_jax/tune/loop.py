@@ -111,7 +111,7 @@ def train(st: TrainState, opt, problem, steps: int, eps_start: float, anneal_ste
         scale = eps_scale(k, eps_start, anneal_steps)
         out = loss_and_grad(st.u, jnp.asarray(scale, problem.dtype), problem.data, problem.scen, problem.keys,
                             problem.cfg, problem.spec)
-        loss, gnorm = float(out.loss), float(optax.global_norm(out.grad))
+        loss, gnorm = float(out.loss), float(optax.tree.norm(out.grad))
         n_bad = int(problem.n_runs - np.sum(np.asarray(out.ok)))
         skipped = not (np.isfinite(loss) and np.isfinite(gnorm))
         if not skipped:

@@ -41,15 +41,21 @@ def terms(rec, ppf, horizon: float, spec: ObjectiveSpec):
     t = rec.t
     p = spec.time_power
     w = (p + 1.0) * (t / horizon) ** p if p else jnp.ones_like(t)
-    pos = jnp.mean(w * jnp.sum(rec.e_pos**2, -1))
-    att = jnp.mean(w * jnp.sum(rec.e_att**2, -1))
-    effort = jnp.mean(jnp.sum(rec.U_R**2, -1))
-    chatter = (jnp.sum(jnp.abs(jnp.diff(rec.U_R, axis=0))) + jnp.sum(jnp.abs(jnp.diff(rec.Uz)))) / horizon
-    r = ratio(ppf, rec.e_pos, rec.mu)
+    # samples of a run that died (and a last sample whose inputs blew up) count as zero; the crash term pays
+    live = rec.alive & jnp.all(jnp.isfinite(jnp.concatenate([rec.e_pos, rec.e_att, rec.U_R, rec.Uz[:, None]], 1)), 1)
+    keep = lambda x: jnp.where(live.reshape((-1,) + (1,) * (x.ndim - 1)), x, 0.0)
+    e_pos, e_att, U_R, Uz = keep(rec.e_pos), keep(rec.e_att), keep(rec.U_R), keep(rec.Uz)
+    pos = jnp.mean(w * jnp.sum(e_pos**2, -1))
+    att = jnp.mean(w * jnp.sum(e_att**2, -1))
+    effort = jnp.mean(jnp.sum(U_R**2, -1))
+    both = (live[1:] & live[:-1])[:, None]
+    chatter = (jnp.sum(jnp.where(both, jnp.abs(jnp.diff(U_R, axis=0)), 0.0))
+               + jnp.sum(jnp.where(both[:, 0], jnp.abs(jnp.diff(Uz)), 0.0))) / horizon
+    r = jnp.where(live[:, None], ratio(ppf, e_pos, rec.mu), 1.0)
     r0 = spec.ppf_start
     barrier = jnp.mean(jnp.sum(jax.nn.relu(r - r0) ** 2, -1)) / (1.0 - r0) ** 2
     tilt = jnp.max(jnp.abs(rec.att[:, :2])) > TILT_LIMIT
-    crashed = (~rec.alive[-1]) | tilt | (jnp.max(r) >= 1.0)
+    crashed = (~rec.alive[-1]) | ~jnp.all(live) | tilt | (jnp.max(r) >= 1.0)
     return jnp.stack([pos, att, effort, chatter, barrier, crashed.astype(t.dtype)])
 
 

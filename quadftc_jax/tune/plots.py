@@ -5,8 +5,8 @@ from __future__ import annotations
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
 
 def loss_curves(path, st, gf, n_runs):
@@ -14,7 +14,8 @@ def loss_curves(path, st, gf, n_runs):
     h = st.history
     ax[0].plot([r["step"] + 1 for r in h], [np.nan if r["loss"] is None else r["loss"] for r in h], "o-", ms=3)
     ax[0].set(xlabel="step", ylabel="training loss (annealed eps)", title="gradient training loss")
-    cur = np.array([[r, c] for _, r, c in st.info["deployed_curve"]], dtype=float)
+    R = st.info["runs_per_gradient"]
+    cur = np.array([[k * n_runs * R, c] for k, _, c in st.info["deployed_curve"]], dtype=float)
     ax[1].plot(cur[:, 0], cur[:, 1], "o-", ms=3, label="gradient (optax)")
     if gf is not None:
         b = np.array([[(k + 1) * n_runs, best] for k, _, best in gf["history"]], dtype=float)

@@ -12,6 +12,23 @@ from .objective import TERMS, cvar
 from .plots import loss_curves, trajectories
 
 
+def clean(x):
+    """JSON-ready copy: non-finite floats become None (as in metrics.json), numpy scalars become Python."""
+    if isinstance(x, dict):
+        return {k: clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [clean(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return clean(x.tolist())
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        return float(x) if np.isfinite(x) else None
+    return x
+
+
 def _f(x):
     x = float(x)
     return x if np.isfinite(x) else None
@@ -54,7 +71,8 @@ def summarise(p, st, gf, evals, budget_runs, wall_s) -> dict:
     held = {sign: {g: heldout_summary(ev, frac) for g, ev in d.items()} for sign, d in evals.items()}
     dep = held["deployed"]
     red = 1.0 - dep["tuned"]["mean_cost"] / dep["paper"]["mean_cost"]
-    grad_curve = [(r, c) for _, r, c in st.info["deployed_curve"]]
+    R = st.info["runs_per_gradient"]
+    grad_curve = [(k * p.n_runs * R, c) for k, _, c in st.info["deployed_curve"]]
     comparison = None
     if gf is not None:
         tpe_curve = [(float((k + 1) * p.n_runs), b) for k, _, b in gf["history"]]
@@ -75,7 +93,8 @@ def summarise(p, st, gf, evals, budget_runs, wall_s) -> dict:
                   "remat": p.cfg.remat, "steps": st.step, "skipped_steps": st.skipped,
                   "dropped_runs_total": int(sum(h["bad_runs"] for h in st.history)),
                   "initial_loss": st.history[0]["loss"], "final_loss": st.history[-1]["loss"],
-                  "deployed_curve": st.info["deployed_curve"], "norm": st.info["norm"],
+                  "deployed_curve": [[k, k * p.n_runs * R, c] for k, _, c in st.info["deployed_curve"]],
+                  "norm": st.info["norm"],
                   "scenarios": p.train_set.draws},
         "heldout": {"n": p.heldout_set.n, "horizon_s": p.cfg_eval["deployed"].horizon, "scenarios": p.heldout_set.draws,
                     "disjoint_from_train": True},
@@ -104,15 +123,19 @@ def _vec(v):
 
 def markdown(r: dict) -> str:
     t, tg = r["train"], r["targets"]
-    lines = ["# Gain tuning report", "",
-             f"Free gains: {', '.join(r['free'])}; {t['n']} training scenarios, {t['horizon_s']} s, trained with "
-             f"sign `{t['sign']}` (eps annealed), pow_eps {t['pow_eps']}, remat `{t['remat']}`, {r['dtype']}; "
-             f"{t['steps']} steps, skipped {len(t['skipped_steps'])}, runs dropped for a non-finite gradient "
-             f"{t['dropped_runs_total']}.", "",
-             f"Training loss {t['initial_loss']:.4g} -> {t['final_loss']:.4g}. Gradient: compile "
-             f"{r['timing']['grad_compile_s']:.1f} s, {r['timing']['grad_s']:.2f} s per step, "
-             f"{r['timing']['grad_over_forward']:.2f}x a forward pass; XLA temp memory "
-             f"{r['timing']['grad_temp_bytes'] / 1e6:.1f} MB.", ""]
+    tm = r["timing"]
+    head = (f"Free gains: {', '.join(r['free'])}; {t['n']} training scenarios, {t['horizon_s']} s, trained with "
+            f"sign `{t['sign']}` (eps annealed), pow_eps {t['pow_eps']}, remat `{t['remat']}`, {r['dtype']}; "
+            f"{t['steps']} steps, skipped {len(t['skipped_steps'])}, runs dropped for a non-finite gradient "
+            f"{t['dropped_runs_total']}.")
+    grad = (f"Training loss {t['initial_loss']:.4g} -> {t['final_loss']:.4g}. Gradient: compile "
+            f"{tm['grad_compile_s']:.1f} s, {tm['grad_s']:.2f} s per step, {tm['grad_over_forward']:.2f}x a forward "
+            f"pass; XLA temp memory {tm['grad_temp_bytes'] / 1e6:.1f} MB; process peak RSS "
+            f"{tm.get('peak_rss_bytes', 0) / 1e9:.2f} GB.")
+    lines = ["# Gain tuning report", "", head, "", grad, "",
+             ("Columns: `paper` = the initial gains of the config, `tuned` = the gradient result, `tpe` = Optuna TPE "
+             "at the same simulation budget. Terms are raw time means (pos m^2, att rad^2, effort N^2 m^2, "
+             "chatter N m/s + N/s, ppf barrier); costs are weighted and normalised (objective.py)."), ""]
     for sign, d in r["heldout_results"].items():
         names = list(d)
         lines += [f"## Held-out ({r['heldout']['n']} scenarios, {r['heldout']['horizon_s']} s), {sign} sign", "",
@@ -129,10 +152,10 @@ def markdown(r: dict) -> str:
         lines.append(_row("PPF violations", [d[g]["ppf_violations"] for g in names]))
         lines.append(_row("crashes", [f"{d[g]['crashes']}/{d[g]['runs']}" for g in names]))
         lines.append("")
-    lines += ["## Targets", "",
-              f"- Held-out mean cost, deployed sign: {100 * tg['mean_cost_reduction_deployed']:.1f}% lower than the "
+    target = (f"- Held-out mean cost, deployed sign: {100 * tg['mean_cost_reduction_deployed']:.1f}% lower than the "
               f"initial gains (target 30%, no PPF violation, no more crashes): "
-              f"{'met' if tg['reduction_met'] else 'NOT met'}."]
+              f"{'met' if tg['reduction_met'] else 'NOT met'}.")
+    lines += ["## Targets", "", target]
     c = tg["gradient_vs_gradient_free"]
     if c is not None:
         reach = c["grad_runs_to_reach_tpe_final"]
@@ -147,7 +170,7 @@ def markdown(r: dict) -> str:
 
 def write_report(out: str, report: dict, p, st, gf, evals) -> None:
     with open(os.path.join(out, "report.json"), "w") as f:
-        json.dump(report, f, indent=2, allow_nan=False)
+        json.dump(clean(report), f, indent=2, allow_nan=False)
     with open(os.path.join(out, "report.md"), "w") as f:
         f.write(markdown(report))
     loss_curves(os.path.join(out, "loss_curve.png"), st, gf, p.n_runs)

@@ -3,9 +3,9 @@ and the results folder (gains.toml, report.json, report.md, checkpoint.npz, plot
 
 from __future__ import annotations
 
-import json
 import math
 import os
+import resource
 import time
 
 import jax
@@ -52,10 +52,11 @@ def measure(p: Problem) -> dict:
     mem = compiled.memory_analysis()
     t_grad = _time(lambda: loss_and_grad(*args).loss)
     t_fwd = _time(lambda: p.run(p.tc.params.nftsm, p.train_set, p.cfg_deployed).costs)
+    peak_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # Linux: KiB
     return {"grad_compile_s": t_compile, "grad_s": t_grad, "forward_s": t_fwd, "grad_over_forward": t_grad / t_fwd,
             "grad_temp_bytes": int(getattr(mem, "temp_size_in_bytes", 0)),
             "grad_argument_bytes": int(getattr(mem, "argument_size_in_bytes", 0)),
-            "grad_output_bytes": int(getattr(mem, "output_size_in_bytes", 0))}
+            "grad_output_bytes": int(getattr(mem, "output_size_in_bytes", 0)), "peak_rss_bytes": int(peak_rss)}
 
 
 def _deployed_loss(p: Problem, nftsm) -> float:
@@ -86,20 +87,19 @@ def _tune(tc: TuneConfig, config_path: str, out: str, resume: bool, stream) -> d
         _say(stream, f"no checkpoint in {out}; starting afresh")
     if "timing" not in st.info:
         st.info["timing"] = measure(p)
-        rpg = tc.gradient_free["runs_per_gradient"]
-        st.info["runs_per_gradient"] = float(math.ceil(st.info["timing"]["grad_over_forward"])) \
-            if rpg == "measured" else float(rpg)
         st.info["initial_deployed_loss"] = _deployed_loss(p, tc.params.nftsm)
         st.info["norm"] = np.asarray(p.data.norm, np.float64).tolist()
         st.info["deployed_curve"] = [[0, 0.0, st.info["initial_deployed_loss"]]]
-    R = st.info["runs_per_gradient"]
+    rpg = tc.gradient_free["runs_per_gradient"]
+    R = float(math.ceil(st.info["timing"]["grad_over_forward"])) if rpg == "measured" else float(rpg)
+    st.info["runs_per_gradient"] = R
     every = int(tc.train["eval_every"])
 
     def on_step(s, rec):
         if s.step % every == 0 or s.step == steps:
-            s.info["deployed_curve"].append([s.step, rec["runs"], _deployed_loss(p, p.gains(s.u))])
+            s.info["deployed_curve"].append([s.step, s.step * p.n_runs * R, _deployed_loss(p, p.gains(s.u))])
 
-    anneal = int(round(tc.train["anneal_frac"] * steps))
+    anneal = round(tc.train["anneal_frac"] * steps)
     st = train(st, opt, p, steps, float(tc.train["eps_start"]), anneal, R,
                checkpoint=lambda s: save_checkpoint(ckpt, s, tc.fingerprint()),
                checkpoint_every=int(o["checkpoint_every"]), on_step=on_step, stream=stream)
