@@ -14,9 +14,10 @@ TINY_TOML = """
 scenario = "paper"
 [base.sim]
 dtype = "float64"
-log_every = 10
+log_every = 1
 estimator = "none"
 [train]
+remat = "none"
 horizon = 0.2
 n = 2
 chunk = 2
