@@ -106,9 +106,3 @@ def disjoint(a: ScenarioSet, b: ScenarioSet) -> bool:
     key = lambda x: tuple(sorted(x.items()))
     return not ({key(x) for x in a.draws} & {key(x) for x in b.draws}) and not (set(a.seeds) & set(b.seeds))
 
-
-def single(scen: Scenario, seed: int) -> ScenarioSet:
-    """A set holding one given scenario (e.g. the paper run) and its noise seed."""
-    validate_scenario(scen)
-    stacked = jax.tree_util.tree_map(lambda x: np.asarray(x)[None], scen)
-    return ScenarioSet(stacked, np.array([seed], np.uint32), [{"scenario": "base", "seed": seed}])
