@@ -174,7 +174,8 @@ class Params:
 
 
 CONTROLLERS = ("anftsmc", "asmc")
-SIGNS = ("tanh", "exact")
+SIGNS = ("tanh", "exact", "sqrt")
+REMATS = ("none", "step", "block")
 OBSERVER_MODELS = ("true", "adaptive")
 PLANTS = ("coupled", "decoupled")
 ESTIMATORS = ("rbf", "tsekf", "none")
@@ -192,7 +193,9 @@ class SimConfig:
     horizon: float = static(25.0)  # simulated time [s]
     log_every: int = static(10)  # record every k-th step
     controller: str = static("anftsmc")  # "anftsmc" | "asmc"
-    sign: str = static("tanh")  # "tanh" (boundary layer, §10) | "exact"
+    sign: str = static("tanh")  # "tanh" (boundary layer, §10) | "exact" | "sqrt" (s/sqrt(s^2+eps^2))
+    pow_eps: float = static(0.0)  # 0: plain |x|^a sign(x); > 0: smooth powers with this layer (tuning)
+    remat: str = static("none")  # jax.checkpoint for gradients: "none" | "step" | "block" (log_every steps)
     estimator: str = static("rbf")  # ANFTSMC's fault estimator: "rbf" | "tsekf" | "none" (sigma-hat = 1)
     monitor: str = static("none")  # a passive estimator, logged as Record.sigma_mon: "none" | "rbf" | "tsekf"
     tsekf_model: str = static("nominal")  # m, J the TSEKF trusts: "nominal" (take-off) | "true"
@@ -227,7 +230,7 @@ def validate_config(cfg: SimConfig) -> None:
     for name, allowed in (("controller", CONTROLLERS), ("sign", SIGNS), ("estimator", ESTIMATORS),
                           ("monitor", MONITORS), ("tsekf_model", TSEKF_MODELS), ("actuators", ACTUATORS),
                           ("observer_model", OBSERVER_MODELS), ("plant", PLANTS),
-                          ("yaw_source", ("measured", "desired")), ("dtype", DTYPES)):
+                          ("yaw_source", ("measured", "desired")), ("dtype", DTYPES), ("remat", REMATS)):
         if getattr(cfg, name) not in allowed:
             raise ValueError(f"config.{name} = {getattr(cfg, name)!r}; expected one of {allowed}")
     if not (0 < cfg.dt <= MAX_DT):
@@ -242,6 +245,8 @@ def validate_config(cfg: SimConfig) -> None:
         raise ValueError(f"config.log_every = {cfg.log_every} must divide the {cfg.n_steps} steps")
     if not (cfg.filter_wn > 0 and cfg.filter_zeta > 0 and cfg.filter_wn * cfg.dt < 0.5):
         raise ValueError("config.filter_wn, filter_zeta must be > 0 with filter_wn*dt < 0.5")
+    if not (isinstance(cfg.pow_eps, (int, float)) and cfg.pow_eps >= 0):
+        raise ValueError(f"config.pow_eps = {cfg.pow_eps!r}; must be a number >= 0")
     if not (0 < cfg.tilt_clip < math.pi / 2):
         raise ValueError("config.tilt_clip must be in (0, pi/2) rad")
     if cfg.monitor != "none" and cfg.monitor == cfg.estimator and cfg.controller == "anftsmc":
