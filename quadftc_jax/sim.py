@@ -113,10 +113,10 @@ def derivative(state: State, exo: Exo, d, params: Params, scen: Scenario, nomina
     t, m, J, m_dot, J_dot, sigma = exo.t, exo.m, exo.J, exo.m_dot, exo.J_dot, exo.sigma
     p_d, v_d, a_d = exo.ref
     e, e_dot = P - p_d, V - v_d
-    grav = jnp.zeros(3, dtype).at[2].set(veh.g)
+    grav = jnp.zeros_like(P).at[2].set(veh.g)
     mu, mu_d, mu_dd = exo.mu
     psi_ext = Th[2] if cfg.yaw_source == "measured" else scen.reference.psi
-    zero = jnp.zeros((), dtype)
+    zero = jnp.zeros_like(P[0])  # () for one run, (*batch) batch-last
     att_ref = jnp.stack([state.filt[0], state.filt[1], scen.reference.psi + zero])
     rate_ref = jnp.stack([state.filt[2], state.filt[3], zero])
     ea, ea_dot = Th - att_ref, Om - rate_ref
@@ -128,7 +128,7 @@ def derivative(state: State, exo: Exo, d, params: Params, scen: Scenario, nomina
             sig_raw, d_hat = est[0], est[1]
             sigma_hat = jnp.clip(sig_raw, op.sigma_clip[0], op.sigma_clip[1])
         else:
-            sigma_hat, d_hat = jnp.ones(6, dtype), jnp.zeros(6, dtype)
+            sigma_hat, d_hat = jnp.ones_like(X2), jnp.zeros_like(X2)
         g_pos, g_att = split_gains(params.nftsm)
         tr = transform(ppf, e, e_dot, mu, mu_d, mu_dd)
         # the attitude error depends on the state only (filter + Theta), so all six channels'
@@ -141,8 +141,8 @@ def derivative(state: State, exo: Exo, d, params: Params, scen: Scenario, nomina
     else:
         a = params.asmc
         k_hat = state.adapt
-        m_hat, J_hat = jnp.broadcast_to(nominal.m, (3,)), nominal.J
-        sigma_hat, d_hat = jnp.ones(6, dtype), jnp.zeros(6, dtype)
+        m_hat, J_hat = jnp.broadcast_to(nominal.m, nominal.J.shape), nominal.J
+        sigma_hat, d_hat = jnp.ones_like(X2), jnp.zeros_like(X2)
         U, S_pos = asmc_position(e, e_dot, a_d, k_hat[:3], nominal.m, grav, a.c[:3], a.lam[:3],
                                  a.eps[:3], sign_fn)
 
@@ -172,10 +172,10 @@ def derivative(state: State, exo: Exo, d, params: Params, scen: Scenario, nomina
                                veh.g, op, est)
     else:
         obs_dot = None
-    rec = Record(t=t, pos=P, vel=V, att=Th, omega=Om, e_pos=e, e_att=ea, att_ref=att_ref,
+    rec = Record(t=t + zero, pos=P, vel=V, att=Th, omega=Om, e_pos=e, e_att=ea, att_ref=att_ref,
                  att_des=jnp.stack([phi_d, theta_d]), U=U, Uz=Uz, U_R=U_R, sigma=sigma,
                  sigma_hat=sigma_hat, m=m, m_hat=m_hat, J=J, J_hat=J_hat, mu=mu,
-                 S=S, d=d, d_hat=d_hat, alive=jnp.array(True))
+                 S=S, d=d, d_hat=d_hat, alive=jnp.ones_like(zero, bool))
     return State(x_dot, filt_dot, adapt_dot, obs_dot), rec
 
 
@@ -188,16 +188,17 @@ def initial_state(params: Params, scen: Scenario, cfg: SimConfig) -> State:
     """x(0) = (p0, v0, 0, 0); estimates at their take-off values; filter at phi_d(0), theta_d(0)."""
     dtype = cfg.jnp_dtype
     nom = nominal_of(params, scen)
-    x0 = jnp.concatenate([scen.p0, scen.v0, jnp.zeros(6, dtype)]).astype(dtype)
+    batch = jnp.shape(nom.m)
+    x0 = jnp.concatenate([scen.p0, scen.v0, jnp.zeros((6,) + batch, dtype)]).astype(dtype)
     if cfg.controller == "anftsmc":
-        adapt = jnp.concatenate([jnp.broadcast_to(nom.m, (3,)), nom.J, inertia_ratios(nom.J)])
+        adapt = jnp.concatenate([jnp.broadcast_to(nom.m, nom.J.shape), nom.J, inertia_ratios(nom.J)])
         obs = observer_init(jnp.concatenate([x0[3:6], x0[9:12]]), dtype) if cfg.estimator == "rbf" else None
     else:
         adapt, obs = params.asmc.k0, None
-    s = State(x0, jnp.zeros(4, dtype), adapt.astype(dtype), obs)
+    s = State(x0, jnp.zeros((4,) + batch, dtype), adapt.astype(dtype), obs)
     exo = exogenous(params, scen, jnp.zeros((), dtype), 0.25 * cfg.dt)
-    _, rec = derivative(s, exo, jnp.zeros(6, dtype), params, scen, nom, cfg)
-    return s._replace(filt=jnp.concatenate([rec.att_des, jnp.zeros(2, dtype)]))
+    _, rec = derivative(s, exo, jnp.zeros((6,) + batch, dtype), params, scen, nom, cfg)
+    return s._replace(filt=jnp.concatenate([rec.att_des, jnp.zeros((2,) + batch, dtype)]))
 
 
 def rk4_step(f, state, dt, at_start, at_mid, at_end):
@@ -213,17 +214,14 @@ def rk4_step(f, state, dt, at_start, at_mid, at_end):
     return new, aux
 
 
-def rollout(params: Params, scen: Scenario, key, cfg: SimConfig):
-    """One closed-loop run. Returns (Record stacked over cfg.n_records samples, final State).
-
-    Pure and jittable; vmap over any of params / scen / key. Every cfg.log_every-th step is logged.
-    A step that makes the state non-finite or larger than DIVERGED freezes the run (alive = False).
-    """
+def _rollout_seeded(params: Params, scen: Scenario, seed, cfg: SimConfig):
+    """The time loop on any trailing batch shape: leaves of params / scen / seed are per-run arrays
+    with the run axes LAST ((6,) -> (6, B), () -> (B,); seed (2, *batch)), so each kernel works on
+    contiguous (n, B) blocks. Returns (Record stacked over T first, final State), batch axes last."""
     dtype = cfg.jnp_dtype
     nom = nominal_of(params, scen)
     dt = jnp.asarray(cfg.dt, dtype)
     k = cfg.log_every
-    seed = noise_seed(key)
     stage_frac = jnp.array([0.0, 0.5, 1.0], dtype)
     exo_at = jax.vmap(lambda tt: exogenous(params, scen, tt, 0.25 * cfg.dt))
 
@@ -234,8 +232,9 @@ def rollout(params: Params, scen: Scenario, key, cfg: SimConfig):
         d = disturbance(seed, i, scen.noise, dtype)
         f = lambda s, e: derivative(s, e, d, params, scen, nom, cfg)
         new, rec = rk4_step(f, state, dt, pick(0), pick(1), pick(2))
+        run_ok = lambda a: jnp.all(a, axis=tuple(range(a.ndim - alive.ndim)))  # per run: over state axes
         leaves = jax.tree_util.tree_leaves(new)
-        ok = jnp.all(jnp.stack([jnp.all(jnp.isfinite(a)) for a in leaves])) & jnp.all(
+        ok = jnp.all(jnp.stack([run_ok(jnp.isfinite(a)) for a in leaves]), axis=0) & run_ok(
             jnp.abs(new.plant) < DIVERGED)
         keep = alive & ok
         new = jax.tree_util.tree_map(lambda a, b: jnp.where(keep, a, b), new, state)
@@ -248,9 +247,36 @@ def rollout(params: Params, scen: Scenario, key, cfg: SimConfig):
             carry, _ = jax.lax.scan(lambda c, j: (step(c, i0 + j)[0], None), carry, jnp.arange(1, k))
         return carry, rec
 
-    init = (initial_state(params, scen, cfg), jnp.array(True))
+    init = (initial_state(params, scen, cfg), jnp.ones(jnp.shape(nom.m), bool))
     (final, _), recs = jax.lax.scan(block, init, jnp.arange(cfg.n_records))
     return recs, final
+
+
+def rollout(params: Params, scen: Scenario, key, cfg: SimConfig):
+    """One closed-loop run. Returns (Record stacked over cfg.n_records samples, final State).
+
+    Pure and jittable; vmap over any of params / scen / key (or use ``rollout_batch``, faster).
+    Every cfg.log_every-th step is logged. A step that makes the state non-finite or larger than
+    DIVERGED freezes the run (alive = False).
+    """
+    return _rollout_seeded(params, scen, noise_seed(key), cfg)
+
+
+def rollout_batch(params: Params, scen: Scenario, keys, cfg: SimConfig):
+    """B runs at once: the same numbers as ``jax.vmap(rollout, in_axes=(0, 0, 0, None))``.
+
+    Every leaf of params and scen has a leading batch axis B (broadcast shared values first, e.g.
+    ``jnp.broadcast_to(x, (B,) + x.shape)``); keys (B,). Returns (recs, final) batch-first like the
+    vmap: Record leaves (B, T, ...), State leaves (B, ...). Internally the batch axis is moved last
+    (state (12, B), observer (12, 6, B)), which XLA:CPU vectorises over B: several times faster
+    than the vmap of the per-run function at large B.
+    """
+    to_last = lambda a: jnp.moveaxis(jnp.asarray(a), 0, -1)
+    seeds = jax.vmap(noise_seed)(keys)
+    recs, final = _rollout_seeded(jax.tree_util.tree_map(to_last, params), jax.tree_util.tree_map(to_last, scen),
+                                  to_last(seeds), cfg)
+    return (jax.tree_util.tree_map(lambda a: jnp.moveaxis(a, -1, 0), recs),
+            jax.tree_util.tree_map(lambda a: jnp.moveaxis(a, -1, 0), final))
 
 
 _rollout_jit = jax.jit(rollout)

@@ -17,8 +17,9 @@ N_NEURONS = 5
 
 def observer_init(X2, dtype):
     """X2-hat(0) = X2(0), W-hat = W_a = 0, eps-hat = 1 (so sigma-hat(0) = 1)."""
-    z = jnp.zeros((N_NEURONS, 6), dtype)
-    return jnp.concatenate([X2[None].astype(dtype), z, z, jnp.ones((1, 6), dtype)])
+    batch = jnp.shape(X2)[1:]
+    z = jnp.zeros((N_NEURONS, 6) + batch, dtype)
+    return jnp.concatenate([X2[None].astype(dtype), z, z, jnp.ones((1, 6) + batch, dtype)])
 
 
 def basis(X2, op: ObserverParams):
@@ -47,9 +48,9 @@ def observer_rhs(obs, X2, U6, m, J, k_drag, g, op: ObserverParams, est=None):
     """
     sigma_hat, D_hat, phi, err = estimates(obs, X2, op) if est is None else est
     X2h, W, Wa = obs[0], obs[1:1 + N_NEURONS], obs[1 + N_NEURONS:1 + 2 * N_NEURONS]
-    a = U6 / jnp.concatenate([jnp.broadcast_to(m, (3,)), J])
+    a = U6 / jnp.concatenate([jnp.broadcast_to(m, J.shape), J])
     Om = X2h[3:]
-    F = jnp.concatenate([jnp.zeros(2, obs.dtype), -jnp.broadcast_to(g, (1,)).astype(obs.dtype),
+    F = jnp.concatenate([jnp.zeros_like(Om).at[2].set(-g),
                          inertia_ratios(J) * gyro(Om) - k_drag * Om * Om / J])
     X2h_dot = F + a * sigma_hat + D_hat - op.L * err
     Pa_err = op.P * a * err

@@ -26,8 +26,11 @@ def _fmix32(h):
 
 
 def disturbance(seed, step, amp, dtype):
-    """d for step index ``step`` (int, < 7e8), shape (6,): amp * U[-1, 1) per channel."""
-    ctr = jnp.asarray(step).astype(jnp.uint32) * jnp.uint32(6) + jnp.arange(6, dtype=jnp.uint32)
+    """d for step index ``step`` (int, < 7e8), shape (6, *batch): amp * U[-1, 1) per channel.
+
+    seed: (2, *batch) (batch-last, see ``sim.rollout_batch``); amp: () or (*batch)."""
+    chan = jnp.arange(6, dtype=jnp.uint32).reshape((6,) + (1,) * jnp.ndim(seed[0]))
+    ctr = jnp.asarray(step).astype(jnp.uint32) * jnp.uint32(6) + chan
     h = _fmix32(_fmix32(ctr ^ seed[0]) + seed[1])
     u = (h >> 8).astype(dtype) * (2.0**-24)
     return amp * (2.0 * u - 1.0)

@@ -42,7 +42,7 @@ def plant_rhs(x, force, torque, m, J, m_dot, J_dot, sigma, d, vehicle: Vehicle):
     (Omega^2 is Omega*Omega as printed in eq 7; the load terms -m_dot V/m, -J_dot Omega/J are [D3c].)
     """
     V, Om = x[3:6], x[9:12]
-    grav = jnp.zeros(3, x.dtype).at[2].set(vehicle.g)
+    grav = jnp.zeros_like(V).at[2].set(vehicle.g)
     V_dot = sigma[:3] * force / m - grav - (m_dot / m) * V + d[:3]
     Om_dot = (inertia_ratios(J) * gyro(Om) - vehicle.k_drag * Om * Om / J + sigma[3:] * torque / J
               - (J_dot / J) * Om + d[3:])
