@@ -51,14 +51,31 @@ def reaching_term(S, g: ChannelGains, sign_fn):
     return -(g.q * S + g.p * sign_fn(S, g.eps))
 
 
+def _safe_log_abs(x):
+    """(|x|, |x| > 0, log|x| with log 1 = 0 where x = 0): the double-where keeps gradients finite."""
+    ax = jnp.abs(x)
+    nz = ax > 0
+    return ax, nz, jnp.log(jnp.where(nz, ax, 1.0))
+
+
 def sliding_terms(x, x_dot, g, sign_fn):
     """(S, nonsingular term, |x-dot|^{beta-1}, reaching term) for x = eta (position) or e (attitude).
 
     ``g`` has fields alpha, beta, k1, k2, q, p, eps of the same shape as x (ChannelGains or the full
-    (6,) NFTSMGains).
+    (6,) NFTSMGains). The same numbers as ``surface`` and ``nonsingular_term`` (to float rounding),
+    but the five powers |x|^alpha, |x|^{alpha-1}, |x-dot|^beta, |x-dot|^{beta-1}, |x-dot|^{2-beta}
+    share two logs and two exps (XLA:CPU's pow is a scalar libm call, about 3x slower than exp + log):
+    spow(x, alpha) = x |x|^{alpha-1}, |x-dot|^{beta-1} = |x-dot| / |x-dot|^{2-beta}.
     """
-    S = surface(x, x_dot, g)
-    return S, nonsingular_term(x, x_dot, g), apow(x_dot, g.beta - 1.0), reaching_term(S, g, sign_fn)
+    ax, nzx, lx = _safe_log_abs(x)
+    ad, nzd, ld = _safe_log_abs(x_dot)
+    pa1 = jnp.where(nzx, jnp.exp((g.alpha - 1.0) * lx), 0.0)  # |x|^{alpha-1}
+    c = jnp.exp((2.0 - g.beta) * ld)
+    p2b = jnp.where(nzd, c, 0.0)  # |x-dot|^{2-beta}
+    pb1 = jnp.where(nzd, jnp.where(nzd, ad, 1.0) / c, 0.0)  # |x-dot|^{beta-1}
+    S = x + g.k1 * x * pa1 + g.k2 * x_dot * pb1
+    nonsingular = -jnp.sign(x_dot) * p2b * (1.0 + g.alpha * g.k1 * pa1) / (g.beta * g.k2)
+    return S, nonsingular, pb1, reaching_term(S, g, sign_fn)
 
 
 def position_law(tr, terms, a_d, m_hat, sigma_hat, d_hat, grav, g: ChannelGains):
