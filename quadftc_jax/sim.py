@@ -109,7 +109,6 @@ def derivative(state: State, exo: Exo, d, params: Params, scen: Scenario, nomina
     x = state.plant
     P, V, Th, Om = x[0:3], x[3:6], x[6:9], x[9:12]
     X2 = jnp.concatenate([V, Om])
-    dtype = x.dtype
     t, m, J, m_dot, J_dot, sigma = exo.t, exo.m, exo.J, exo.m_dot, exo.J_dot, exo.sigma
     p_d, v_d, a_d = exo.ref
     e, e_dot = P - p_d, V - v_d
@@ -262,21 +261,46 @@ def rollout(params: Params, scen: Scenario, key, cfg: SimConfig):
     return _rollout_seeded(params, scen, noise_seed(key), cfg)
 
 
-def rollout_batch(params: Params, scen: Scenario, keys, cfg: SimConfig):
+def default_lanes() -> int:
+    """Runs integrated side by side in ``rollout_batch``: 128 on CPU (the working set of one
+    derivative evaluation then stays in cache; measured fastest of 16..4096), all at once elsewhere."""
+    return 128 if jax.default_backend() == "cpu" else 0
+
+
+def rollout_batch(params: Params, scen: Scenario, keys, cfg: SimConfig, lanes: int | None = None):
     """B runs at once: the same numbers as ``jax.vmap(rollout, in_axes=(0, 0, 0, None))``.
 
     Every leaf of params and scen has a leading batch axis B (broadcast shared values first, e.g.
     ``jnp.broadcast_to(x, (B,) + x.shape)``); keys (B,). Returns (recs, final) batch-first like the
-    vmap: Record leaves (B, T, ...), State leaves (B, ...). Internally the batch axis is moved last
-    (state (12, B), observer (12, 6, B)), which XLA:CPU vectorises over B: several times faster
-    than the vmap of the per-run function at large B.
+    vmap: Record leaves (B, T, ...), State leaves (B, ...).
+
+    Internally the batch axis is moved last (state (12, lanes), observer (12, 6, lanes)) so that
+    each kernel is a contiguous loop over runs, and the batch is cut into groups of ``lanes`` runs
+    (static; default ``default_lanes()``; 0 = all B together) integrated one group after another
+    (``lax.map``; B is padded up to a multiple of lanes with copies of run 0, dropped at the end).
     """
-    to_last = lambda a: jnp.moveaxis(jnp.asarray(a), 0, -1)
+    B = keys.shape[0]
+    lanes = default_lanes() if lanes is None else lanes
+    lanes = B if lanes <= 0 or lanes >= B else lanes
+    groups = -(-B // lanes)
+    pad = groups * lanes - B
     seeds = jax.vmap(noise_seed)(keys)
-    recs, final = _rollout_seeded(jax.tree_util.tree_map(to_last, params), jax.tree_util.tree_map(to_last, scen),
-                                  to_last(seeds), cfg)
-    return (jax.tree_util.tree_map(lambda a: jnp.moveaxis(a, -1, 0), recs),
-            jax.tree_util.tree_map(lambda a: jnp.moveaxis(a, -1, 0), final))
+
+    def grouped(a):  # (B, ...) -> (groups, ..., lanes)
+        a = jnp.asarray(a)
+        if pad:
+            a = jnp.concatenate([a, jnp.broadcast_to(a[:1], (pad,) + a.shape[1:])])
+        return jnp.moveaxis(a.reshape((groups, lanes) + a.shape[1:]), 1, -1)
+
+    def ungrouped(a):  # (groups, ..., lanes) -> (B, ...)
+        a = jnp.moveaxis(a, -1, 1)
+        return a.reshape((groups * lanes,) + a.shape[2:])[:B]
+
+    run = lambda args: _rollout_seeded(*args, cfg)
+    tree = jax.tree_util.tree_map(grouped, (params, scen, seeds))
+    out = jax.lax.map(run, tree) if groups > 1 else jax.tree_util.tree_map(
+        lambda a: a[None], run(jax.tree_util.tree_map(lambda a: a[0], tree)))
+    return jax.tree_util.tree_map(ungrouped, out)
 
 
 _rollout_jit = jax.jit(rollout)

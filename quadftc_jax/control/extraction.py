@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import math
+
 import jax.numpy as jnp
 
-from ..numerics import usum
+from ..numerics import asin, atan2, sincos, usum
 
 
 def extract(U, psi, tilt_clip):
@@ -13,11 +15,11 @@ def extract(U, psi, tilt_clip):
     U_z = |U|, phi_d = asin(clip((U1 s_psi - U2 c_psi)/U_z, +-sin(clip))),
     theta_d = clip(atan2(U1 c_psi + U2 s_psi, U3), +-clip). Returns (U_z, phi_d, theta_d).
     """
-    sp, cp = jnp.sin(psi), jnp.cos(psi)
+    sp, cp = sincos(jnp.asarray(psi, U.dtype))
     Uz = jnp.sqrt(usum(U * U))
-    lim = jnp.sin(tilt_clip)
-    phi = jnp.arcsin(jnp.clip((U[0] * sp - U[1] * cp) / Uz, -lim, lim))
-    theta = jnp.clip(jnp.arctan2(U[0] * cp + U[1] * sp, U[2]), -tilt_clip, tilt_clip)
+    lim = math.sin(tilt_clip)
+    phi = asin(jnp.clip((U[0] * sp - U[1] * cp) / Uz, -lim, lim))
+    theta = jnp.clip(atan2(U[0] * cp + U[1] * sp, U[2]), -tilt_clip, tilt_clip)
     return Uz, phi, theta
 
 

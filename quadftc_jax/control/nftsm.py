@@ -67,7 +67,7 @@ def sliding_terms(x, x_dot, g, sign_fn):
     share two logs and two exps (XLA:CPU's pow is a scalar libm call, about 3x slower than exp + log):
     spow(x, alpha) = x |x|^{alpha-1}, |x-dot|^{beta-1} = |x-dot| / |x-dot|^{2-beta}.
     """
-    ax, nzx, lx = _safe_log_abs(x)
+    _, nzx, lx = _safe_log_abs(x)
     ad, nzd, ld = _safe_log_abs(x_dot)
     pa1 = jnp.where(nzx, jnp.exp((g.alpha - 1.0) * lx), 0.0)  # |x|^{alpha-1}
     c = jnp.exp((2.0 - g.beta) * ld)

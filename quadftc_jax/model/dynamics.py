@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from ..numerics import sincos
 from ..params import Vehicle
 
 
@@ -30,7 +31,7 @@ def gyro(omega):
 def thrust_axis(theta):
     """r3(Theta): third column of R_B^E for ZYX angles (phi, theta, psi), shape (3,) (eq 8, [D3d])."""
     phi, th, psi = theta[0], theta[1], theta[2]
-    cf, sf, ct, st, cp, sp = jnp.cos(phi), jnp.sin(phi), jnp.cos(th), jnp.sin(th), jnp.cos(psi), jnp.sin(psi)
+    (sf, cf), (st, ct), (sp, cp) = sincos(phi), sincos(th), sincos(psi)
     return jnp.stack([cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct])
 
 

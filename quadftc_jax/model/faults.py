@@ -16,6 +16,7 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
+from ..numerics import sincos
 from ..pytree import pytree_dataclass
 
 NONE, STEP, SINE, RAMP = 0, 1, 2, 3
@@ -79,6 +80,6 @@ def sigma_at(f: Fault, t, t_tol=0.0):
     on = t >= f.t0 - t_tol
     base = 1.0 - f.severity
     ramp = 1.0 - f.severity * jnp.clip((t - f.t0) / f.duration, 0.0, 1.0)
-    sine = base + f.amp * jnp.sin(f.omega * t + f.phase)
+    sine = base + f.amp * sincos(f.omega * t + f.phase)[0]
     val = jnp.where(f.kind == STEP, base, jnp.where(f.kind == SINE, sine, jnp.where(f.kind == RAMP, ramp, 1.0)))
     return jnp.where(on & (f.kind != NONE), val, 1.0)

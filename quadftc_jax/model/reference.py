@@ -7,6 +7,7 @@ from typing import Any
 
 import jax.numpy as jnp
 
+from ..numerics import sincos
 from ..pytree import pytree_dataclass
 
 
@@ -27,7 +28,7 @@ class Reference:
 
 def reference_at(ref: Reference, t):
     """Returns (p_d, v_d, a_d), each (3,) [m, m/s, m/s^2]."""
-    s, c = jnp.sin(ref.omega * t), jnp.cos(ref.omega * t)
+    s, c = sincos(ref.omega * t)
     R, w = ref.radius, ref.omega
     zero = jnp.zeros_like(s)
     p = jnp.stack([R * s, R * c, ref.z0 + ref.climb * t])
