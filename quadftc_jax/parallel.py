@@ -1,0 +1,81 @@
+"""Run a jitted batch function over several local devices, one Python thread per device.
+
+On CPU, JAX exposes one device unless XLA_FLAGS has ``--xla_force_host_platform_device_count=N`` set
+before jax is imported (``quadftc bench`` does that in a subprocess). One device mostly keeps one
+core busy; splitting the batch over N host devices and driving each from its own thread uses N cores
+(DESIGN.md measured this ahead of in-process sharding and pmap). The split is contiguous and the
+results are gathered in order, so the output is the same as one call on the whole batch whatever
+the number of devices (each run is independent of the others in the batch).
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+def _split(tree, n: int, size: int):
+    """n contiguous shards of ``size`` along axis 0 (the last one padded with copies of its first row)."""
+    def shard(a, i):
+        part = a[i * size:(i + 1) * size]
+        if part.shape[0] < size:
+            part = jnp.concatenate([part, jnp.repeat(part[:1], size - part.shape[0], axis=0)])
+        return part
+
+    leaves, treedef = jax.tree_util.tree_flatten(tree)
+    leaves = [a if isinstance(a, jax.Array) else jnp.asarray(a) for a in leaves]
+    return [treedef.unflatten([shard(a, i) for a in leaves]) for i in range(n)]
+
+
+class DeviceRunner:
+    """``fn(*args)`` with every array leaf of args batch-first (B, ...), split over ``devices``.
+
+    ``fn`` is jitted once per device (on the first call with a given shard size; the compiles run in
+    the threads, side by side). Returns fn's output pytree with the shards concatenated on axis 0
+    (numpy arrays, padding dropped). ``static`` are extra arguments passed to fn unchanged.
+    """
+
+    def __init__(self, fn, devices=None, static=()):
+        self.devices = list(jax.local_devices() if devices is None else devices)
+        self.static = tuple(static)
+        self._fn = fn
+        self._compiled = {}
+        self._pool = ThreadPoolExecutor(max_workers=len(self.devices))
+
+    def _executable(self, i, args):
+        key = (self.devices[i], jax.tree_util.tree_structure(args),
+               tuple((a.shape, str(a.dtype)) for a in jax.tree_util.tree_leaves(args)))
+        if key not in self._compiled:
+            jitted = jax.jit(lambda *a: self._fn(*a, *self.static))
+            self._compiled[key] = jitted.lower(*args).compile()
+        return self._compiled[key]
+
+    def compile(self, *args, batch: int | None = None):
+        """Compile for every device (in the threads, side by side) without running."""
+        shards = self._shards(args, batch)[1]
+        list(self._pool.map(lambda i: self._executable(i, jax.device_put(shards[i], self.devices[i])),
+                            range(len(self.devices))))
+
+    def _run_one(self, i, args):
+        args = jax.device_put(args, self.devices[i])
+        out = self._executable(i, args)(*args)
+        return jax.block_until_ready(out)
+
+    def _shards(self, args, batch):
+        B = batch if batch is not None else jax.tree_util.tree_leaves(args)[0].shape[0]
+        return B, _split(args, len(self.devices), self.shard_size(B))
+
+    def shard_size(self, batch: int) -> int:
+        return -(-batch // len(self.devices))
+
+    def __call__(self, *args, batch: int | None = None):
+        B, shards = self._shards(args, batch)
+        outs = list(self._pool.map(lambda i: self._run_one(i, shards[i]), range(len(self.devices))))
+        gather = lambda *xs: np.concatenate([np.asarray(x) for x in xs])[:B]
+        return jax.tree_util.tree_map(gather, *outs)
+
+    def close(self):
+        self._pool.shutdown()
