@@ -91,7 +91,10 @@ def _project(x, rate, lo, hi):
     return np.where(((x <= lo) & (rate < 0)) | ((x >= hi) & (rate > 0)), 0.0, rate)
 
 
-def derivative(state, sig, d, p, s, nom, controller, tilt=np.radians(60.0), wn=40.0, zeta=1.0):
+TILT_CLIP = np.radians(60.0)
+
+
+def derivative(state, sig, d, p, s, nom, controller, tilt=TILT_CLIP, wn=40.0, zeta=1.0):
     """Closed-loop derivative: state = (x (12,B), filt (4,B), adapt, obs (12,6,B) | None).
     Returns (derivative tuple, (phi_d, theta_d))."""
     x, filt, adapt, obs = state
@@ -211,7 +214,7 @@ def rollout(p, s, seeds, n_steps, dt=1e-3, controller="anftsmc"):
         t = dtype.type(i) * dt_
         sig = [_time_signals(p, s, t + f * dt_, 0.25 * dt) for f in (0.0, 0.5, 1.0)]
         d = (s["noise"] * (2.0 * _hash(seeds, i) - 1.0)).astype(dtype)
-        f = lambda st, sg: derivative(st, sg, d, p, s, nom, controller)[0]
+        f = lambda st, sg, d=d: derivative(st, sg, d, p, s, nom, controller)[0]
         k1 = f(state, sig[0])
         k2 = f(axpy(state, k1, 0.5 * dt_), sig[1])
         k3 = f(axpy(state, k2, 0.5 * dt_), sig[1])

@@ -1,4 +1,4 @@
-"""`quadftc` command line: reproduce | simulate."""
+"""`quadftc` command line: reproduce | simulate | bench."""
 
 from __future__ import annotations
 
@@ -97,6 +97,16 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def cmd_bench(args) -> int:
+    from . import bench
+
+    if args.repeats is not None and args.repeats < 1:
+        raise ValueError(f"--repeats = {args.repeats}; must be >= 1")
+    bench.run(args.out, quick=args.quick, repeats=args.repeats, gradient_part=False if args.no_gradient else None)
+    print(f"wrote bench.json and bench_steps.png to {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="quadftc", description="ANFTSMC quadrotor fault-tolerant control in JAX")
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -121,6 +131,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--gains", help="gains file (TOML [group] tables, as written by `quadftc tune`) over the config's")
     s.add_argument("--out", default="results/simulate")
     s.set_defaults(func=cmd_simulate)
+    b = sub.add_parser("bench", help="closed-loop steps/s against batch size, JAX vs NumPy, on 1 and all cores")
+    b.add_argument("--quick", action="store_true", help="float32 ANFTSMC at batch 1 and 4096 only, no gradient (< 1 min)")
+    b.add_argument("--out", default="benchmarks/out")
+    b.add_argument("--repeats", type=int, help="timed calls per configuration (default 5, quick 3)")
+    b.add_argument("--no-gradient", action="store_true", help="skip the 64-run x 25 s gradient measurement")
+    b.set_defaults(func=cmd_bench)
     return p
 
 

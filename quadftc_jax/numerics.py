@@ -18,7 +18,9 @@ def usum(x, axis=0):
 # Cheap float32 trigonometry. XLA:CPU lowers sin, cos, atan2 and asin to scalar libm calls (measured
 # 83, 27 and 41 M/s against 376 M/s for its vectorised exp); these are branch-free polynomials that
 # vectorise over the batch. Coefficients: Cephes sinf/cosf/atanf (S. Moshier), about 1 ulp on the
-# reduced range. float64 (the reference dtype) keeps the exact jnp functions.
+# reduced range. float64 (the reference dtype) keeps the exact jnp functions, and so do single values
+# (one run: one libm call costs less than the polynomial's extra kernels, measured 50.9k against
+# 48.1k steps/s).
 # tests/test_numerics.py checks them against numpy's float64 functions.
 _PIO2 = (1.5703125, 4.837512969970703125e-4, 7.54978995489188216e-8)  # pi/2 in 3 parts (Cody-Waite)
 
@@ -26,7 +28,7 @@ _PIO2 = (1.5703125, 4.837512969970703125e-4, 7.54978995489188216e-8)  # pi/2 in 
 def sincos(x):
     """(sin x, cos x); float32: reduction to [-pi/4, pi/4] by multiples of pi/2, then polynomials
     (abs error < 3e-7 for |x| < 1e3, degrading slowly beyond: the state is capped at 1e6)."""
-    if x.dtype != jnp.float32:
+    if x.dtype != jnp.float32 or x.size <= 1:
         return jnp.sin(x), jnp.cos(x)
     k = jnp.round(x * (2.0 / jnp.pi))
     r = ((x - k * _PIO2[0]) - k * _PIO2[1]) - k * _PIO2[2]
@@ -41,7 +43,7 @@ def sincos(x):
 
 def atan2(y, x):
     """Four-quadrant arctan(y / x) in [-pi, pi]; float32: polynomial (abs error < 3e-7 rad)."""
-    if jnp.result_type(y, x) != jnp.float32:
+    if jnp.result_type(y, x) != jnp.float32 or max(jnp.size(y), jnp.size(x)) <= 1:
         return jnp.arctan2(y, x)
     ax, ay = jnp.abs(x), jnp.abs(y)
     hi, lo = jnp.maximum(ax, ay), jnp.minimum(ax, ay)
@@ -59,6 +61,6 @@ def atan2(y, x):
 def asin(v):
     """arcsin v for |v| <= 1, as atan2(v, sqrt(1 - v^2)) (float32: the polynomial atan2; abs error
     < 3e-7 for |v| <= 0.95, < 1e-6 next to +-1)."""
-    if v.dtype != jnp.float32:
+    if v.dtype != jnp.float32 or v.size <= 1:
         return jnp.arcsin(v)
     return atan2(v, jnp.sqrt(jnp.maximum(1.0 - v * v, 0.0)))

@@ -15,7 +15,7 @@ from quadftc_jax.pytree import cast_floats, replace
 from quadftc_jax.sim import rollout_batch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-import numpy_loop  # noqa: E402
+import numpy_loop
 
 
 def _mixed_batch():

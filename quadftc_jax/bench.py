@@ -1,0 +1,446 @@
+"""`quadftc bench`: closed-loop throughput against batch size, beside the NumPy twin, with the bound.
+
+The parent process spawns one worker per device count (``--xla_force_host_platform_device_count``
+must be set before jax starts), each worker writes its records as JSON, the parent merges them into
+``bench.json``, draws ``bench_steps.png`` and prints a table. Every record carries the jax/jaxlib
+versions, the CPU model, the core count and the device kind. Times: compile apart; one warm-up
+call; ``repeats`` timed calls with ``block_until_ready``; median, min and max of wall time, and the
+process CPU time (robust to other jobs on a shared machine). Steps/s counts RK4 steps of all runs.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+BATCHES = (1, 16, 256, 1024, 4096, 16384)
+QUICK_BATCHES = (1, 4096)
+MIN_MULTI_BATCH = 256  # smaller batches are not split over devices
+
+
+def cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def meta() -> dict:
+    import jax
+    import jaxlib
+    import numpy as np
+
+    return {"jax": jax.__version__, "jaxlib": jaxlib.__version__, "numpy": np.__version__, "cpu": cpu_model(),
+            "cores": os.cpu_count(), "backend": jax.default_backend(), "device_kind": jax.devices()[0].device_kind,
+            "n_devices": jax.local_device_count(), "python": platform.python_version(),
+            "load_avg_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None}
+
+
+def n_steps_for(batch: int, quick: bool) -> int:
+    """RK4 steps per timed call (a multiple of 10, 50 .. 25,000): about 0.2 s (quick) or 1-4 s of work."""
+    target = 1e5 if quick else 1e6
+    return int(min(5000 if quick else 25000, max(50, round(target / batch / 10) * 10)))
+
+
+def _time(call, repeats: int) -> dict:
+    call()  # warm-up
+    wall, cpu = [], []
+    for _ in range(repeats):
+        t0, c0 = time.perf_counter(), time.process_time()
+        call()
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return {"run_s_median": statistics.median(wall), "run_s_min": min(wall), "run_s_max": max(wall),
+            "cpu_s_median": statistics.median(cpu), "repeats": repeats}
+
+
+def batch_inputs(batch: int, dtype: str):
+    """Batch-first paper params / scenario (broadcast) and keys for ``sim.rollout_batch``."""
+    import jax
+    import jax.numpy as jnp
+
+    from .params import Params
+    from .pytree import cast_floats
+    from .scenarios import paper
+
+    jd = jnp.float64 if dtype == "float64" else jnp.float32
+    bt = lambda x: jnp.broadcast_to(x, (batch,) + jnp.shape(x))
+    p = jax.tree_util.tree_map(bt, cast_floats(Params.paper(), jd))
+    s = jax.tree_util.tree_map(bt, cast_floats(paper(), jd))
+    return p, s, jax.random.split(jax.random.key(0), batch)
+
+
+def bench_jax(controller: str, dtype: str, batch: int, quick: bool, repeats: int) -> dict:
+    """One configuration on all local devices of this process (DeviceRunner when more than one)."""
+    import jax
+
+    from .parallel import DeviceRunner
+    from .params import SimConfig
+    from .sim import rollout, rollout_batch
+
+    n = n_steps_for(batch, quick)
+    cfg = SimConfig(controller=controller, dtype=dtype, horizon=n * 1e-3, log_every=10)
+    with jax.enable_x64(dtype == "float64"):
+        p, s, keys = batch_inputs(batch, dtype)
+        if batch == 1:  # one paper run: the per-run function, no batch axis
+            final_only = lambda a, b, k, c: rollout(*jax.tree_util.tree_map(lambda x: x[0], (a, b, k)), c)[1].plant[None]
+        else:
+            final_only = lambda a, b, k, c: rollout_batch(a, b, k, c)[1].plant
+        runner = DeviceRunner(final_only, static=(cfg,))
+        t0 = time.perf_counter()
+        runner.compile(p, s, keys)
+        compile_s = time.perf_counter() - t0
+        stats = _time(lambda: runner(p, s, keys), repeats)
+        runner.close()
+    steps = batch * n
+    return {"impl": "jax", "controller": controller, "dtype": dtype, "batch": batch, "devices": len(runner.devices),
+            "steps_per_run": n, "compile_s": compile_s, **stats, "steps_per_s": steps / stats["run_s_median"],
+            "steps_per_cpu_s": steps / stats["cpu_s_median"], "runs_per_s": batch / stats["run_s_median"]}
+
+
+def bench_numpy(controller: str, dtype: str, batch: int, quick: bool, repeats: int) -> dict:
+    """The NumPy twin (benchmarks/numpy_loop.py) on the same inputs, fewer steps (it is slow at small B)."""
+    import jax
+    import numpy as np
+
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "benchmarks"))
+    import numpy_loop
+
+    from .model.disturbance import noise_seed
+
+    n = int(max(20, min(200 if quick else 1000, round((4e4 if quick else 2e5) / batch))))
+    with jax.enable_x64(dtype == "float64"):
+        p, s, keys = batch_inputs(batch, dtype)
+        seeds = np.asarray(jax.vmap(noise_seed)(keys)).T
+    nd = np.float64 if dtype == "float64" else np.float32
+    pn, sn = numpy_loop.batch_last(p, nd), numpy_loop.batch_last(s, nd)
+    stats = _time(lambda: numpy_loop.rollout(pn, sn, seeds, n, 1e-3, controller), max(1, repeats // 2))
+    return {"impl": "numpy", "controller": controller, "dtype": dtype, "batch": batch, "devices": 1,
+            "steps_per_run": n, "compile_s": 0.0, **stats, "steps_per_s": batch * n / stats["run_s_median"],
+            "steps_per_cpu_s": batch * n / stats["cpu_s_median"], "runs_per_s": None}
+
+
+def elementwise_rates(n: int = 1 << 16) -> dict:
+    """Measured throughput [M elements/s] of exp/log/pow/sin/tanh (JAX jit, NumPy), a fused
+    16-term polynomial (the elementwise flop rate, GFLOP/s) and a 1024^2 float32 matmul (GFLOP/s),
+    on one device. n elements stay in cache (the simulator works on 128-lane groups)."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    x = np.random.default_rng(0).uniform(0.1, 2.0, n).astype(np.float32)
+    xj = jnp.asarray(x)
+    reps = 200
+
+    def rate(f, a):
+        f(a)
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            out = f(a)
+        jax.block_until_ready(out)
+        return n * reps / (time.perf_counter() - t0) / 1e6
+
+    def poly(a):  # 16 multiply-adds per element
+        y = a
+        for _ in range(16):
+            y = y * a + 0.5
+        return y
+
+    ops = {"exp": (jnp.exp, np.exp), "log": (jnp.log, np.log), "pow": (lambda a: a**1.67, lambda a: a ** np.float32(1.67)),
+           "sin": (jnp.sin, np.sin), "tanh": (jnp.tanh, np.tanh)}
+    out = {}
+    for k, (fj, fn) in ops.items():
+        out[f"{k}_jax_Mps"] = rate(jax.jit(fj), xj)
+        out[f"{k}_numpy_Mps"] = rate(fn, x)
+    out["fma_jax_GFLOPs"] = rate(jax.jit(poly), xj) * 32 / 1e3
+    out["fma_numpy_GFLOPs"] = rate(poly, x) * 32 / 1e3
+    a = np.random.default_rng(1).normal(size=(1024, 1024)).astype(np.float32)
+    aj = jnp.asarray(a)
+    mm = jax.jit(lambda u: u @ u)
+    mm(aj).block_until_ready()
+    t0 = time.perf_counter()
+    for _ in range(10):
+        r = mm(aj)
+    r.block_until_ready()
+    out["matmul_jax_GFLOPs"] = 10 * 2 * 1024**3 / (time.perf_counter() - t0) / 1e9
+    t0 = time.perf_counter()
+    for _ in range(10):
+        a @ a
+    out["matmul_numpy_GFLOPs"] = 10 * 2 * 1024**3 / (time.perf_counter() - t0) / 1e9
+    return out
+
+
+def step_cost(controller: str = "anftsmc", lanes: int = 128) -> dict:
+    """XLA cost_analysis of one RK4 step (time signals, 4 derivative evaluations, divergence check)
+    of ``lanes`` batch-last runs, per run: flops and transcendentals."""
+    import jax
+    import jax.numpy as jnp
+
+    from . import sim
+    from .model.disturbance import disturbance
+
+    p, s, keys = batch_inputs(lanes, "float32")
+    cfg = sim.SimConfig(controller=controller, horizon=1e-3, log_every=1)
+    last = lambda t: jax.tree_util.tree_map(lambda a: jnp.moveaxis(a, 0, -1), t)
+    p, s = last(p), last(s)
+    seed = jnp.moveaxis(jax.vmap(sim.noise_seed)(keys), 0, -1)
+
+    def one_step(state, i):
+        nom = sim.nominal_of(p, s)
+        dt = jnp.float32(cfg.dt)
+        ex = [sim.exogenous(p, s, i * dt + f * dt, 0.25 * cfg.dt) for f in (0.0, 0.5, 1.0)]
+        d = disturbance(seed, i, s.noise, jnp.float32)
+        f = lambda st, e: sim.derivative(st, e, d, p, s, nom, cfg)
+        new, _ = sim.rk4_step(f, state, dt, *ex)
+        return new
+
+    st = sim.initial_state(p, s, cfg)
+    ca = jax.jit(one_step).lower(st, jnp.int32(3)).compile().cost_analysis()
+    ca = ca[0] if isinstance(ca, list) else ca
+    return {"controller": controller, "lanes": lanes, "flops_per_step": ca.get("flops", 0.0) / lanes,
+            "transcendentals_per_step": ca.get("transcendentals", 0.0) / lanes,
+            "bytes_per_step": ca.get("bytes accessed", 0.0) / lanes}
+
+
+def bound(cost: dict, rates: dict, devices: int) -> float:
+    """Elementwise bound [steps/s]: flops at the fused-FMA rate plus transcendentals at JAX's exp
+    rate, on ``devices`` cores."""
+    per_step_s = cost["flops_per_step"] / (rates["fma_jax_GFLOPs"] * 1e9) + \
+        cost["transcendentals_per_step"] / (rates["exp_jax_Mps"] * 1e6)
+    return devices / per_step_s
+
+
+def gradient(runs: int, horizon: float, remat: bool, dtype: str = "float32") -> dict:
+    """Time and memory of one gradient of a simple tuning-style loss, mean over runs of the integrated
+    squared position error, w.r.t. all ANFTSMC gains (alpha, beta, k1, k2, q, p, delta, c, eps), for
+    ``runs`` paper runs (each its own noise key) over ``horizon`` s. The loss accumulates in the
+    carry; ``remat`` wraps the RK4 step in jax.checkpoint. (quadftc_jax.tune owns the real loss.)"""
+    import resource
+
+    import jax
+    import jax.numpy as jnp
+
+    from . import sim
+    from .model.disturbance import disturbance
+    from .params import SimConfig
+    from .pytree import replace
+
+    cfg = SimConfig(horizon=horizon, log_every=1, dtype=dtype)
+    with jax.enable_x64(dtype == "float64"):
+        p, s, keys = batch_inputs(runs, dtype)
+        last = lambda t: jax.tree_util.tree_map(lambda a: jnp.moveaxis(a, 0, -1), t)
+        seed = jnp.moveaxis(jax.vmap(sim.noise_seed)(keys), 0, -1)
+        jd = cfg.jnp_dtype
+
+        def loss(gains, params, scen):
+            params = replace(params, nftsm=gains)
+            pl, sl = last(params), last(scen)
+            nom = sim.nominal_of(pl, sl)
+            dt = jnp.asarray(cfg.dt, jd)
+
+            def step(carry, i):
+                state, acc = carry
+                ex = [sim.exogenous(pl, sl, i.astype(jd) * dt + f * dt, 0.25 * cfg.dt) for f in (0.0, 0.5, 1.0)]
+                d = disturbance(seed, i, sl.noise, jd)
+                f = lambda st, e: sim.derivative(st, e, d, pl, sl, nom, cfg)
+                new, rec = sim.rk4_step(f, state, dt, *ex)
+                return (new, acc + dt * jnp.sum(rec.e_pos**2, axis=0)), None
+
+            step = jax.checkpoint(step) if remat else step
+            init = (sim.initial_state(pl, sl, cfg), jnp.zeros(runs, jd))
+            (_, acc), _ = jax.lax.scan(step, init, jnp.arange(cfg.n_steps))
+            return jnp.mean(acc)
+
+        g = jax.jit(jax.value_and_grad(loss))
+        t0 = time.perf_counter()
+        compiled = g.lower(p.nftsm, p, s).compile()
+        compile_s = time.perf_counter() - t0
+        mem = compiled.memory_analysis()
+        t0 = time.perf_counter()
+        val, grads = jax.block_until_ready(compiled(p.nftsm, p, s))
+        run_s = time.perf_counter() - t0
+        finite = all(bool(jnp.all(jnp.isfinite(a))) for a in jax.tree_util.tree_leaves(grads))
+    temp = getattr(mem, "temp_size_in_bytes", None) if mem is not None else None
+    return {"runs": runs, "horizon_s": horizon, "steps": cfg.n_steps, "remat": remat, "dtype": dtype,
+            "loss": "mean over runs of integral |e_pos|^2 dt (benchmark's own)", "loss_value": float(val),
+            "grad_finite": finite, "compile_s": compile_s, "run_s": run_s,
+            "xla_temp_bytes": temp, "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}
+
+
+def worker(out_path: str, quick: bool, repeats: int, part: str) -> None:
+    """Runs in a subprocess (its device count fixed by XLA_FLAGS); writes a list of records."""
+    import jax
+
+    m = meta()
+    recs = []
+    ndev = jax.local_device_count()
+    if part == "grad":
+        for remat in (True, False):
+            recs.append({"kind": "gradient", **gradient(64, 25.0, remat), **m})
+    else:
+        batches = QUICK_BATCHES if quick else BATCHES
+        dtypes = ("float32",) if quick else ("float32", "float64")
+        controllers = ("anftsmc",) if quick else ("anftsmc", "asmc")
+        if ndev == 1:
+            rates = elementwise_rates()
+            costs = {c: step_cost(c) for c in controllers}
+            recs.append({"kind": "limits", "rates": rates, "step_cost": costs, **m})
+        for c in controllers:
+            for dt in dtypes:
+                for b in batches:
+                    if ndev > 1 and b < MIN_MULTI_BATCH:
+                        continue
+                    recs.append({"kind": "throughput", **bench_jax(c, dt, b, quick, repeats), **m})
+                    print(_row(recs[-1]), flush=True)
+                    if ndev == 1 and (not quick or dt == "float32"):
+                        recs.append({"kind": "throughput", **bench_numpy(c, dt, b, quick, repeats), **m})
+                        print(_row(recs[-1]), flush=True)
+    with open(out_path, "w") as f:
+        json.dump(recs, f, indent=1)
+
+
+def _row(r: dict) -> str:
+    return (f"{r['impl']:5s} {r['controller']:7s} {r['dtype']:7s} B={r['batch']:>5d} dev={r['devices']} "
+            f"{r['steps_per_s']:>12,.0f} steps/s ({r['steps_per_cpu_s']:>11,.0f}/cpu-s) "
+            f"compile {r['compile_s']:5.1f} s  run {r['run_s_min']:.3f}-{r['run_s_max']:.3f} s")
+
+
+def _spawn(devices: int, quick: bool, repeats: int, part: str, tmp: str) -> list:
+    path = os.path.join(tmp, f"{part}_{devices}.json")
+    env = dict(os.environ)
+    flags = [f for f in env.get("XLA_FLAGS", "").split() if "xla_force_host_platform_device_count" not in f]
+    env["XLA_FLAGS"] = " ".join(flags + [f"--xla_force_host_platform_device_count={devices}"])
+    cmd = [sys.executable, "-m", "quadftc_jax.bench", "--worker", path, "--repeats", str(repeats), "--part", part]
+    subprocess.run(cmd + (["--quick"] if quick else []), env=env, check=True)
+    with open(path) as f:
+        return json.load(f)
+
+
+def summarise(records: list) -> dict:
+    """Headline ratios and the bound fraction, from the records of one bench run."""
+    lim = next((r for r in records if r.get("kind") == "limits"), None)
+    thr = [r for r in records if r.get("kind") == "throughput"]
+    out = {"jax_over_numpy": [], "fraction_of_bound": []}
+    for r in thr:
+        if r["impl"] != "jax":
+            continue
+        same = [q for q in thr if q["impl"] == "numpy" and q["batch"] == r["batch"] and q["dtype"] == r["dtype"]
+                and q["controller"] == r["controller"]]
+        if same:
+            out["jax_over_numpy"].append({k: r[k] for k in ("controller", "dtype", "batch", "devices")}
+                                         | {"ratio": r["steps_per_s"] / same[0]["steps_per_s"]})
+        if lim and r["dtype"] == "float32" and r["controller"] in lim["step_cost"]:
+            b = bound(lim["step_cost"][r["controller"]], lim["rates"], r["devices"])
+            r["bound_steps_per_s"], r["fraction_of_bound"] = b, r["steps_per_s"] / b
+            out["fraction_of_bound"].append({k: r[k] for k in ("controller", "batch", "devices")}
+                                            | {"bound": b, "fraction": r["fraction_of_bound"]})
+    return out
+
+
+def plot(records: list, path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    thr = [r for r in records if r.get("kind") == "throughput"]
+    series = sorted({(r["impl"], r["controller"], r["dtype"], r["devices"]) for r in thr})
+    for key in series:
+        rs = sorted((r for r in thr if (r["impl"], r["controller"], r["dtype"], r["devices"]) == key),
+                    key=lambda r: r["batch"])
+        ax.plot([r["batch"] for r in rs], [r["steps_per_s"] for r in rs], "o-" if key[0] == "jax" else "s--",
+                label=f"{key[0]} {key[1]} {key[2]} {key[3]} dev")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("batch (runs)")
+    ax.set_ylabel("RK4 steps/s (all runs)")
+    m = records[0] if records else {}
+    ax.set_title(f"{m.get('cpu', '')}, {m.get('cores', '')} cores, jax {m.get('jax', '')}", fontsize=9)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def run(out: str, quick: bool = False, repeats: int | None = None, gradient_part: bool | None = None) -> dict:
+    """The whole benchmark: workers on 1 and on all cores, merged into out/bench.json + plot."""
+    os.makedirs(out, exist_ok=True)
+    repeats = (3 if quick else 5) if repeats is None else repeats
+    cores = os.cpu_count() or 1
+    records = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for devices in sorted({1, cores}):
+            print(f"-- {devices} device(s)", flush=True)
+            records += _spawn(devices, quick, repeats, "throughput", tmp)
+        if (not quick) if gradient_part is None else gradient_part:
+            print("-- gradient, 64 runs x 25 s (with and without jax.checkpoint)", flush=True)
+            records += _spawn(1, quick, repeats, "grad", tmp)
+    summary = summarise(records)
+    result = {"records": records, "summary": summary}
+    with open(os.path.join(out, "bench.json"), "w") as f:
+        json.dump(result, f, indent=1)
+    plot(records, os.path.join(out, "bench_steps.png"))
+    print(table(result))
+    return result
+
+
+def table(result: dict) -> str:
+    """Compact markdown table of steps/s (JAX, NumPy, ratio) and the gradient records."""
+    recs = result["records"]
+    thr = [r for r in recs if r.get("kind") == "throughput"]
+    lines = ["| controller | dtype | batch | JAX 1 dev | JAX all dev | NumPy | JAX(all)/NumPy | bound frac (all) |",
+             "|---|---|---|---|---|---|---|---|"]
+    keys = sorted({(r["controller"], r["dtype"], r["batch"]) for r in thr})
+    fmt = lambda v: f"{v:,.0f}" if v else "-"
+    for c, d, b in keys:
+        pick = lambda impl, multi, key=(c, d, b): [
+            r for r in thr if (r["controller"], r["dtype"], r["batch"]) == key and r["impl"] == impl
+            and ((r["devices"] > 1) == multi)]
+        j1, jn, npy = pick("jax", False), pick("jax", True), pick("numpy", False)
+        best = (jn or j1 or [None])[0]
+        ratio = best["steps_per_s"] / npy[0]["steps_per_s"] if best and npy else None
+        frac = best.get("fraction_of_bound") if best else None
+        lines.append(f"| {c} | {d} | {b} | {fmt(j1[0]['steps_per_s'] if j1 else None)} | "
+                     f"{fmt(jn[0]['steps_per_s'] if jn else None)} | {fmt(npy[0]['steps_per_s'] if npy else None)} | "
+                     f"{f'{ratio:.1f}x' if ratio else '-'} | {f'{frac:.0%}' if frac else '-'} |")
+    for r in recs:
+        if r.get("kind") == "gradient":
+            lines.append(f"\ngradient {r['runs']} runs x {r['horizon_s']} s, checkpoint={r['remat']}: "
+                         f"{r['run_s']:.1f} s (+{r['compile_s']:.1f} s compile), XLA temp "
+                         f"{(r['xla_temp_bytes'] or 0) / 2**30:.2f} GiB, peak RSS {r['peak_rss_bytes'] / 2**30:.2f} GiB")
+    lim = next((r for r in recs if r.get("kind") == "limits"), None)
+    if lim:
+        c = lim["step_cost"].get("anftsmc")
+        rt = lim["rates"]
+        lines.append(f"\nper RK4 step (anftsmc): {c['flops_per_step']:.0f} flops, {c['transcendentals_per_step']:.0f} "
+                     f"transcendentals; fused FMA {rt['fma_jax_GFLOPs']:.1f} GFLOP/s, exp {rt['exp_jax_Mps']:.0f} M/s "
+                     f"(JAX, 1 core); bound {bound(c, rt, 1):,.0f} steps/s per core")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> None:
+    import argparse
+
+    ap = argparse.ArgumentParser(description="quadftc bench worker")
+    ap.add_argument("--worker", required=True)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--part", default="throughput", choices=("throughput", "grad"))
+    a = ap.parse_args(argv)
+    worker(a.worker, a.quick, a.repeats, a.part)
+
+
+if __name__ == "__main__":
+    main()
