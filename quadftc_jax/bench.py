@@ -220,11 +220,12 @@ def bound(cost: dict, rates: dict, devices: int) -> float:
     return devices / per_step_s
 
 
-def gradient(runs: int, horizon: float, remat: bool, dtype: str = "float32") -> dict:
+def gradient(runs: int, horizon: float, remat: bool, dtype: str = "float32", max_temp_bytes: float = 8 * 2**30) -> dict:
     """Time and memory of one gradient of a simple tuning-style loss, mean over runs of the integrated
     squared position error, w.r.t. all ANFTSMC gains (alpha, beta, k1, k2, q, p, delta, c, eps), for
     ``runs`` paper runs (each its own noise key) over ``horizon`` s. The loss accumulates in the
-    carry; ``remat`` wraps the RK4 step in jax.checkpoint. (quadftc_jax.tune owns the real loss.)"""
+    carry; ``remat`` wraps the RK4 step in jax.checkpoint. (quadftc_jax.tune owns the real loss.)
+    Not run (run_s None) when XLA plans more than ``max_temp_bytes`` of temporaries."""
     import resource
 
     import jax
@@ -266,19 +267,22 @@ def gradient(runs: int, horizon: float, remat: bool, dtype: str = "float32") -> 
         compiled = g.lower(p.nftsm, p, s).compile()
         compile_s = time.perf_counter() - t0
         mem = compiled.memory_analysis()
-        t0 = time.perf_counter()
-        val, grads = jax.block_until_ready(compiled(p.nftsm, p, s))
-        run_s = time.perf_counter() - t0
-        finite = all(bool(jnp.all(jnp.isfinite(a))) for a in jax.tree_util.tree_leaves(grads))
-    temp = getattr(mem, "temp_size_in_bytes", None) if mem is not None else None
+        temp = getattr(mem, "temp_size_in_bytes", None) if mem is not None else None
+        val, run_s, finite = float("nan"), None, None
+        if temp is None or temp <= max_temp_bytes:
+            t0 = time.perf_counter()
+            val, grads = jax.block_until_ready(compiled(p.nftsm, p, s))
+            run_s = time.perf_counter() - t0
+            finite = all(bool(jnp.all(jnp.isfinite(a))) for a in jax.tree_util.tree_leaves(grads))
     return {"runs": runs, "horizon_s": horizon, "steps": cfg.n_steps, "remat": remat, "dtype": dtype,
             "loss": "mean over runs of integral |e_pos|^2 dt (benchmark's own)", "loss_value": float(val),
             "grad_finite": finite, "compile_s": compile_s, "run_s": run_s,
             "xla_temp_bytes": temp, "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}
 
 
-def worker(out_path: str, quick: bool, repeats: int, part: str) -> None:
-    """Runs in a subprocess (its device count fixed by XLA_FLAGS); writes a list of records."""
+def worker(out_path: str, quick: bool, repeats: int, part: str, select: dict | None = None) -> None:
+    """Runs in a subprocess (its device count fixed by XLA_FLAGS); writes a list of records.
+    ``select`` may restrict "batches", "dtypes", "controllers"."""
     import jax
 
     m = meta()
@@ -291,6 +295,10 @@ def worker(out_path: str, quick: bool, repeats: int, part: str) -> None:
         batches = QUICK_BATCHES if quick else BATCHES
         dtypes = ("float32",) if quick else ("float32", "float64")
         controllers = ("anftsmc",) if quick else ("anftsmc", "asmc")
+        select = select or {}
+        batches = tuple(select.get("batches") or batches)
+        dtypes = tuple(select.get("dtypes") or dtypes)
+        controllers = tuple(select.get("controllers") or controllers)
         if ndev == 1:
             rates = elementwise_rates()
             costs = {c: step_cost(c) for c in controllers}
@@ -315,12 +323,15 @@ def _row(r: dict) -> str:
             f"compile {r['compile_s']:5.1f} s  run {r['run_s_min']:.3f}-{r['run_s_max']:.3f} s")
 
 
-def _spawn(devices: int, quick: bool, repeats: int, part: str, tmp: str) -> list:
+def _spawn(devices: int, quick: bool, repeats: int, part: str, tmp: str, select: dict | None = None) -> list:
     path = os.path.join(tmp, f"{part}_{devices}.json")
     env = dict(os.environ)
     flags = [f for f in env.get("XLA_FLAGS", "").split() if "xla_force_host_platform_device_count" not in f]
     env["XLA_FLAGS"] = " ".join(flags + [f"--xla_force_host_platform_device_count={devices}"])
     cmd = [sys.executable, "-m", "quadftc_jax.bench", "--worker", path, "--repeats", str(repeats), "--part", part]
+    for k, v in (select or {}).items():
+        if v:
+            cmd += [f"--{k}", *map(str, v)]
     subprocess.run(cmd + (["--quick"] if quick else []), env=env, check=True)
     with open(path) as f:
         return json.load(f)
@@ -374,8 +385,10 @@ def plot(records: list, path: str) -> None:
     plt.close(fig)
 
 
-def run(out: str, quick: bool = False, repeats: int | None = None, gradient_part: bool | None = None) -> dict:
-    """The whole benchmark: workers on 1 and on all cores, merged into out/bench.json + plot."""
+def run(out: str, quick: bool = False, repeats: int | None = None, gradient_part: bool | None = None,
+        select: dict | None = None) -> dict:
+    """The whole benchmark: workers on 1 and on all cores, merged into out/bench.json + plot.
+    ``select``: optional "batches", "dtypes", "controllers" lists restricting the grid."""
     os.makedirs(out, exist_ok=True)
     repeats = (3 if quick else 5) if repeats is None else repeats
     cores = os.cpu_count() or 1
@@ -383,7 +396,7 @@ def run(out: str, quick: bool = False, repeats: int | None = None, gradient_part
     with tempfile.TemporaryDirectory() as tmp:
         for devices in sorted({1, cores}):
             print(f"-- {devices} device(s)", flush=True)
-            records += _spawn(devices, quick, repeats, "throughput", tmp)
+            records += _spawn(devices, quick, repeats, "throughput", tmp, select)
         if (not quick) if gradient_part is None else gradient_part:
             print("-- gradient, 64 runs x 25 s (with and without jax.checkpoint)", flush=True)
             records += _spawn(1, quick, repeats, "grad", tmp)
@@ -417,8 +430,9 @@ def table(result: dict) -> str:
                      f"{f'{ratio:.1f}x' if ratio else '-'} | {f'{frac:.0%}' if frac else '-'} |")
     for r in recs:
         if r.get("kind") == "gradient":
+            took = f"{r['run_s']:.1f} s" if r["run_s"] is not None else "not run (memory)"
             lines.append(f"\ngradient {r['runs']} runs x {r['horizon_s']} s, checkpoint={r['remat']}: "
-                         f"{r['run_s']:.1f} s (+{r['compile_s']:.1f} s compile), XLA temp "
+                         f"{took} (+{r['compile_s']:.1f} s compile), XLA temp "
                          f"{(r['xla_temp_bytes'] or 0) / 2**30:.2f} GiB, peak RSS {r['peak_rss_bytes'] / 2**30:.2f} GiB")
     lim = next((r for r in recs if r.get("kind") == "limits"), None)
     if lim:
@@ -438,8 +452,22 @@ def main(argv=None) -> None:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--part", default="throughput", choices=("throughput", "grad"))
+    add_selection(ap)
     a = ap.parse_args(argv)
-    worker(a.worker, a.quick, a.repeats, a.part)
+    worker(a.worker, a.quick, a.repeats, a.part, selection(a))
+
+
+def add_selection(ap) -> None:
+    """--batches / --dtypes / --controllers options (shared by the CLI and the worker)."""
+    ap.add_argument("--batches", type=int, nargs="+", help=f"batch sizes (default {' '.join(map(str, BATCHES))})")
+    ap.add_argument("--dtypes", nargs="+", choices=("float32", "float64"))
+    ap.add_argument("--controllers", nargs="+", choices=("anftsmc", "asmc"))
+
+
+def selection(args) -> dict:
+    if args.batches and min(args.batches) < 1:
+        raise ValueError(f"--batches {args.batches}: batch sizes must be >= 1")
+    return {"batches": args.batches, "dtypes": args.dtypes, "controllers": args.controllers}
 
 
 if __name__ == "__main__":

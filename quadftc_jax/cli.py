@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 
-from . import claims, metrics, plots
+from . import bench, claims, metrics, plots
 from .config import ConfigError, load_gains, load_toml
 from .params import CONTROLLERS, Params, SimConfig
 from .pytree import replace
@@ -98,11 +98,10 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from . import bench
-
     if args.repeats is not None and args.repeats < 1:
         raise ValueError(f"--repeats = {args.repeats}; must be >= 1")
-    bench.run(args.out, quick=args.quick, repeats=args.repeats, gradient_part=False if args.no_gradient else None)
+    bench.run(args.out, quick=args.quick, repeats=args.repeats, gradient_part=False if args.no_gradient else None,
+              select=bench.selection(args))
     print(f"wrote bench.json and bench_steps.png to {args.out}")
     return 0
 
@@ -136,6 +135,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--out", default="benchmarks/out")
     b.add_argument("--repeats", type=int, help="timed calls per configuration (default 5, quick 3)")
     b.add_argument("--no-gradient", action="store_true", help="skip the 64-run x 25 s gradient measurement")
+    bench.add_selection(b)
     b.set_defaults(func=cmd_bench)
     return p
 

@@ -34,7 +34,7 @@ class DeviceRunner:
     """``fn(*args)`` with every array leaf of args batch-first (B, ...), split over ``devices``.
 
     ``fn`` is jitted once per device (on the first call with a given shard size; the compiles run in
-    the threads, side by side). Returns fn's output pytree with the shards concatenated on axis 0
+    the threads, side by side). The caller's ``jax.enable_x64`` setting is carried into the threads. Returns fn's output pytree with the shards concatenated on axis 0
     (numpy arrays, padding dropped). ``static`` are extra arguments passed to fn unchanged.
     """
 
@@ -56,13 +56,19 @@ class DeviceRunner:
     def compile(self, *args, batch: int | None = None):
         """Compile for every device (in the threads, side by side) without running."""
         shards = self._shards(args, batch)[1]
-        list(self._pool.map(lambda i: self._executable(i, jax.device_put(shards[i], self.devices[i])),
-                            range(len(self.devices))))
+        x64 = jax.config.jax_enable_x64  # a thread-local setting: carried into the threads
 
-    def _run_one(self, i, args):
-        args = jax.device_put(args, self.devices[i])
-        out = self._executable(i, args)(*args)
-        return jax.block_until_ready(out)
+        def one(i):
+            with jax.enable_x64(x64):
+                self._executable(i, jax.device_put(shards[i], self.devices[i]))
+
+        list(self._pool.map(one, range(len(self.devices))))
+
+    def _run_one(self, i, args, x64):
+        with jax.enable_x64(x64):
+            args = jax.device_put(args, self.devices[i])
+            out = self._executable(i, args)(*args)
+            return jax.block_until_ready(out)
 
     def _shards(self, args, batch):
         B = batch if batch is not None else jax.tree_util.tree_leaves(args)[0].shape[0]
@@ -73,7 +79,8 @@ class DeviceRunner:
 
     def __call__(self, *args, batch: int | None = None):
         B, shards = self._shards(args, batch)
-        outs = list(self._pool.map(lambda i: self._run_one(i, shards[i]), range(len(self.devices))))
+        x64 = jax.config.jax_enable_x64
+        outs = list(self._pool.map(lambda i: self._run_one(i, shards[i], x64), range(len(self.devices))))
         gather = lambda *xs: np.concatenate([np.asarray(x) for x in xs])[:B]
         return jax.tree_util.tree_map(gather, *outs)
 

@@ -25,3 +25,11 @@ def test_device_runner_matches_one_call_with_uneven_split():
     runner.close()
     for a, b in zip(want, got):
         np.testing.assert_array_equal(np.asarray(a), b)
+
+
+def test_device_runner_keeps_float64_in_its_threads():
+    with jax.enable_x64(True):
+        runner = DeviceRunner(lambda a: a * 2.0)
+        out = runner(jnp.ones(3, jnp.float64))
+        runner.close()
+    assert out.dtype == np.float64

@@ -1,0 +1,41 @@
+"""rollout_batch (batch-last layout, lane groups) gives the numbers of jax.vmap(rollout)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from quadftc_jax import Params, SimConfig, faults, payload, scenarios
+from quadftc_jax.pytree import cast_floats, replace
+from quadftc_jax.sim import rollout, rollout_batch
+
+
+def _mixed(B):
+    base = scenarios.paper()
+    f = faults.with_ramp(faults.with_step(faults.no_fault(), 0, 0.3, 0.02), 4, 0.4, 0.01, 0.05)
+    scens = [base, replace(base, load=payload.step_drop(2.0, 0.03, 0.5), fault=f),
+             replace(base, load=payload.linear_spray(1.5, 0.02, 2.0), fault=faults.eq41()),
+             replace(base, p0=np.array([0.3, 0.9, 0.2]), noise=np.full(6, 0.3))]
+    p = Params.paper()
+    params = [p, replace(p, nftsm=replace(p.nftsm, k1=np.full(6, 0.3))), p,
+              replace(p, observer=replace(p.observer, L=30.0))]
+    stack = lambda trees: jax.tree_util.tree_map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *trees)
+    pick = lambda i: i % 4
+    return (cast_floats(stack([params[pick(i)] for i in range(B)]), jnp.float32),
+            cast_floats(stack([scens[pick(i)] for i in range(B)]), jnp.float32))
+
+
+def test_rollout_batch_equals_vmap_of_rollout(controller="anftsmc"):
+    """5 mixed runs in groups of 2 lanes (3 groups, one padded): every Record field and the final state.
+    float32; one run uses libm trig where the batch uses the polynomials of numerics.py (1-ulp
+    differences, amplified by the high-gain loop: 1e-4 of each field's scale)."""
+    B = 5
+    p, s = _mixed(B)
+    cfg = SimConfig(horizon=0.1, log_every=5, controller=controller)
+    keys = jax.random.split(jax.random.key(7), B)
+    want = jax.jit(jax.vmap(rollout, in_axes=(0, 0, 0, None)), static_argnums=3)(p, s, keys, cfg)
+    got = jax.jit(rollout_batch, static_argnums=(3, 4))(p, s, keys, cfg, 2)
+    names = [str(k) for k, _ in jax.tree_util.tree_leaves_with_path(want)]
+    for name, w, g in zip(names, jax.tree_util.tree_leaves(want), jax.tree_util.tree_leaves(got)):
+        assert w.shape == g.shape, name
+        w, g = np.asarray(w, np.float64), np.asarray(g, np.float64)
+        np.testing.assert_allclose(g, w, rtol=1e-4, atol=1e-4 * max(np.abs(w).max(), 1e-3), err_msg=name)

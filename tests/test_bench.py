@@ -1,0 +1,34 @@
+"""quadftc bench plumbing on synthetic records (no timing asserts), and its CLI errors."""
+
+import json
+
+from quadftc_jax import bench
+from quadftc_jax.cli import main
+
+
+def _records():
+    m = {"cpu": "test cpu", "cores": 2, "jax": "0", "device_kind": "cpu"}
+    thr = lambda impl, b, dev, sps: {"kind": "throughput", "impl": impl, "controller": "anftsmc", "dtype": "float32",
+                                     "batch": b, "devices": dev, "steps_per_s": sps, **m}
+    lim = {"kind": "limits", "rates": {"fma_jax_GFLOPs": 10.0, "exp_jax_Mps": 500.0},
+           "step_cost": {"anftsmc": {"flops_per_step": 10000.0, "transcendentals_per_step": 200.0}}, **m}
+    return [lim, thr("jax", 4096, 1, 3e5), thr("jax", 4096, 2, 6e5), thr("numpy", 4096, 1, 1e5)]
+
+
+def test_summary_ratio_bound_table_and_plot(tmp_path):
+    recs = _records()
+    s = bench.summarise(recs)
+    assert {r["devices"]: round(r["ratio"], 6) for r in s["jax_over_numpy"]} == {1: 3.0, 2: 6.0}
+    # bound: 1e4 flops / 1e10 + 200 / 5e8 = 1.4 us per step per core
+    b2 = next(r for r in s["fraction_of_bound"] if r["devices"] == 2)
+    assert abs(b2["bound"] - 2 / 1.4e-6) < 1.0 and abs(b2["fraction"] - 6e5 * 1.4e-6 / 2) < 1e-9
+    text = bench.table({"records": recs, "summary": s})
+    assert "6.0x" in text and "| anftsmc | float32 | 4096 |" in text
+    bench.plot(recs, str(tmp_path / "p.png"))
+    assert (tmp_path / "p.png").stat().st_size > 1000
+    json.dumps(s, allow_nan=False)
+
+
+def test_bench_cli_refuses_bad_repeats(capsys):
+    assert main(["bench", "--repeats", "0"]) == 2
+    assert "--repeats" in capsys.readouterr().err
