@@ -4,27 +4,27 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from quadftc_jax import Params, SimConfig, scenarios
 from quadftc_jax.parallel import DeviceRunner
-from quadftc_jax.pytree import cast_floats
-from quadftc_jax.sim import rollout_batch
+
+
+def _per_run(x, keys, scale):
+    """A stand-in for a batch of runs: each row depends only on its own inputs and key."""
+    noise = jax.vmap(lambda k: jax.random.uniform(k, (3,)))(keys)
+    return {"y": x * scale + noise, "s": jnp.sum(x, axis=1)}
 
 
 def test_device_runner_matches_one_call_with_uneven_split():
-    B = 5
-    cfg = SimConfig(horizon=0.05, log_every=5, controller="asmc")
-    bt = lambda x: jnp.broadcast_to(x, (B,) + jnp.shape(x))
-    p = jax.tree_util.tree_map(bt, cast_floats(Params.paper(), jnp.float32))
-    s = jax.tree_util.tree_map(bt, cast_floats(scenarios.paper(), jnp.float32))
+    B = 7
+    x = jnp.arange(B * 3, dtype=jnp.float32).reshape(B, 3)
     keys = jax.random.split(jax.random.key(1), B)
-    want, _ = jax.jit(rollout_batch, static_argnums=3)(p, s, keys, cfg)
-    # two "devices" (the same CPU device twice when only one exists): shards of 3 and 2 (+1 pad)
-    runner = DeviceRunner(lambda a, b, k, c: rollout_batch(a, b, k, c)[0], devices=jax.local_devices()[:1] * 2,
-                          static=(cfg,))
-    got = runner(p, s, keys)
+    want = jax.jit(_per_run, static_argnums=2)(x, keys, 2.0)
+    # three "devices" (the same CPU device thrice when only one exists): shards of 3, 3 and 1 (+2 pad)
+    runner = DeviceRunner(_per_run, devices=jax.local_devices()[:1] * 3, static=(2.0,))
+    got = runner(x, keys)
     runner.close()
-    for a, b in zip(want, got):
-        np.testing.assert_array_equal(np.asarray(a), b)
+    for k in want:
+        assert got[k].shape == want[k].shape
+        np.testing.assert_array_equal(np.asarray(want[k]), got[k])
 
 
 def test_device_runner_keeps_float64_in_its_threads():
