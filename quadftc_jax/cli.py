@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 
-from . import claims, metrics, plots
+from . import bench, claims, metrics, plots
 from .config import ConfigError, load_gains, load_toml
 from .params import CONTROLLERS, Params, SimConfig
 from .pytree import replace
@@ -177,6 +177,15 @@ def cmd_tune(args) -> int:
     t = r["targets"]
     print(f"held-out mean cost (deployed sign): {100 * t['mean_cost_reduction_deployed']:.1f}% below the initial "
           f"gains; wrote gains.toml, report.json, report.md and plots to {args.out}")
+
+def cmd_bench(args) -> int:
+    if args.repeats is not None and args.repeats < 1:
+        raise ValueError(f"--repeats = {args.repeats}; must be >= 1")
+    bench.run(args.out, quick=args.quick, repeats=args.repeats, gradient_part=False if args.no_gradient else None,
+              select=bench.selection(args))
+    print(f"wrote bench.json and bench_steps.png to {args.out}")
+
+
     return 0
 
 
@@ -234,6 +243,13 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--out", default="results/tune")
     t.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.npz (same config)")
     t.set_defaults(func=cmd_tune)
+    b = sub.add_parser("bench", help="closed-loop steps/s against batch size, JAX vs NumPy, on 1 and all cores")
+    b.add_argument("--quick", action="store_true", help="float32 ANFTSMC at batch 1 and 4096 only, no gradient (< 1 min)")
+    b.add_argument("--out", default="benchmarks/out")
+    b.add_argument("--repeats", type=int, help="timed calls per configuration (default 5, quick 3)")
+    b.add_argument("--no-gradient", action="store_true", help="skip the 64-run x 25 s gradient measurement")
+    bench.add_selection(b)
+    b.set_defaults(func=cmd_bench)
     return p
 
 

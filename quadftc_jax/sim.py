@@ -138,29 +138,28 @@ def derivative(state: State, exo: Exo, d, params: Params, scen: Scenario, nomina
     x = state.plant
     P, V, Th, Om = x[0:3], x[3:6], x[6:9], x[9:12]
     X2 = jnp.concatenate([V, Om])
-    dtype = x.dtype
     t, m, J, m_dot, J_dot, sigma = exo.t, exo.m, exo.J, exo.m_dot, exo.J_dot, exo.sigma
     p_d, v_d, a_d = exo.ref
     e, e_dot = P - p_d, V - v_d
-    grav = jnp.zeros(3, dtype).at[2].set(veh.g)
+    grav = jnp.zeros_like(P).at[2].set(veh.g)
     mu, mu_d, mu_dd = exo.mu
     psi_ext = Th[2] if cfg.yaw_source == "measured" else scen.reference.psi
-    zero = jnp.zeros((), dtype)
+    zero = jnp.zeros_like(P[0])  # () for one run, (*batch) batch-last
     att_ref = jnp.stack([state.filt[0], state.filt[1], scen.reference.psi + zero])
     rate_ref = jnp.stack([state.filt[2], state.filt[3], zero])
     ea, ea_dot = Th - att_ref, Om - rate_ref
 
     est = estimates(state.obs, X2, op) if state.obs is not None else None
     raw = {"rbf": None if est is None else est[0], "tsekf": sigma_kf, "none": None}
-    sigma_mon = jnp.ones(6, dtype) if raw[cfg.monitor] is None else raw[cfg.monitor]
+    sigma_mon = jnp.ones_like(X2) if raw[cfg.monitor] is None else raw[cfg.monitor]
 
     if cfg.controller == "anftsmc":
         m_hat, J_hat, T_hat = state.adapt[0:3], state.adapt[3:6], state.adapt[6:9]
         if raw[cfg.estimator] is not None:
-            d_hat = est[1] if cfg.estimator == "rbf" else jnp.zeros(6, dtype)  # the TSEKF has no d-hat
+            d_hat = est[1] if cfg.estimator == "rbf" else jnp.zeros_like(X2)  # the TSEKF has no d-hat
             sigma_hat = jnp.clip(raw[cfg.estimator], op.sigma_clip[0], op.sigma_clip[1])
         else:
-            sigma_hat, d_hat = jnp.ones(6, dtype), jnp.zeros(6, dtype)
+            sigma_hat, d_hat = jnp.ones_like(X2), jnp.zeros_like(X2)
         g_pos, g_att = split_gains(params.nftsm)
         tr = transform(ppf, e, e_dot, mu, mu_d, mu_dd)
         # the attitude error depends on the state only (filter + Theta), so all six channels'
@@ -173,8 +172,8 @@ def derivative(state: State, exo: Exo, d, params: Params, scen: Scenario, nomina
     else:
         a = params.asmc
         k_hat = state.adapt
-        m_hat, J_hat = jnp.broadcast_to(nominal.m, (3,)), nominal.J
-        sigma_hat, d_hat = jnp.ones(6, dtype), jnp.zeros(6, dtype)
+        m_hat, J_hat = jnp.broadcast_to(nominal.m, nominal.J.shape), nominal.J
+        sigma_hat, d_hat = jnp.ones_like(X2), jnp.zeros_like(X2)
         U, S_pos = asmc_position(e, e_dot, a_d, k_hat[:3], nominal.m, grav, a.c[:3], a.lam[:3],
                                  a.eps[:3], sign_fn)
 
@@ -207,10 +206,10 @@ def derivative(state: State, exo: Exo, d, params: Params, scen: Scenario, nomina
         obs_dot = None
     motor_dot = None if state.motor is None else act.lag_rhs(state.motor, f_cmd, params.actuators)
     u_int_dot = None if state.u_int is None else jnp.concatenate([Uz_est[None], torque_est])
-    rec = Record(t=t, pos=P, vel=V, att=Th, omega=Om, e_pos=e, e_att=ea, att_ref=att_ref,
+    rec = Record(t=t + zero, pos=P, vel=V, att=Th, omega=Om, e_pos=e, e_att=ea, att_ref=att_ref,
                  att_des=jnp.stack([phi_d, theta_d]), U=U, Uz=Uz, U_R=U_R, sigma=sigma,
                  sigma_hat=sigma_hat, m=m, m_hat=m_hat, J=J, J_hat=J_hat, mu=mu,
-                 S=S, d=d, d_hat=d_hat, alive=jnp.array(True), sigma_mon=sigma_mon, f_cmd=f_cmd,
+                 S=S, d=d, d_hat=d_hat, alive=jnp.ones_like(zero, bool), sigma_mon=sigma_mon, f_cmd=f_cmd,
                  f_motor=f_motor, sat=sat)
     return State(x_dot, filt_dot, adapt_dot, obs_dot, None, motor_dot, u_int_dot), rec
 
@@ -230,20 +229,21 @@ def initial_state(params: Params, scen: Scenario, cfg: SimConfig) -> State:
     at the split of the initial command. The TSEKF starts at its prior for step 0."""
     dtype = cfg.jnp_dtype
     nom = nominal_of(params, scen)
-    x0 = jnp.concatenate([scen.p0, scen.v0, jnp.zeros(6, dtype)]).astype(dtype)
+    batch = jnp.shape(nom.m)
+    x0 = jnp.concatenate([scen.p0, scen.v0, jnp.zeros((6,) + batch, dtype)]).astype(dtype)
     X2 = jnp.concatenate([x0[3:6], x0[9:12]])
     if cfg.controller == "anftsmc":
-        adapt = jnp.concatenate([jnp.broadcast_to(nom.m, (3,)), nom.J, inertia_ratios(nom.J)])
+        adapt = jnp.concatenate([jnp.broadcast_to(nom.m, nom.J.shape), nom.J, inertia_ratios(nom.J)])
     else:
         adapt = params.asmc.k0
     obs = observer_init(X2, dtype) if runs_estimator(cfg, "rbf") else None
     kf = tsekf.tsekf_init(X2, params.tsekf, dtype) if runs_estimator(cfg, "tsekf") else None
-    s = State(x0, jnp.zeros(4, dtype), adapt.astype(dtype), obs)
+    s = State(x0, jnp.zeros((4,) + batch, dtype), adapt.astype(dtype), obs)
     exo = exogenous(params, scen, jnp.zeros((), dtype), 0.25 * cfg.dt)
     sig_kf = None if kf is None else tsekf.estimates(kf)[1]
-    _, rec = derivative(s, exo, jnp.zeros(6, dtype), params, scen, nom, cfg, sig_kf)
+    _, rec = derivative(s, exo, jnp.zeros((6,) + batch, dtype), params, scen, nom, cfg, sig_kf)
     motor = act.saturate(rec.f_cmd, params.actuators) if cfg.motor_lag else None
-    return s._replace(filt=jnp.concatenate([rec.att_des, jnp.zeros(2, dtype)]), kf=kf, motor=motor,
+    return s._replace(filt=jnp.concatenate([rec.att_des, jnp.zeros((2,) + batch, dtype)]), kf=kf, motor=motor,
                       u_int=None if kf is None else jnp.zeros(4, dtype))
 
 
@@ -278,17 +278,14 @@ def rk4_step(f, state, dt, at_start, at_mid, at_end):
     return new, aux
 
 
-def rollout(params: Params, scen: Scenario, key, cfg: SimConfig):
-    """One closed-loop run. Returns (Record stacked over cfg.n_records samples, final State).
-
-    Pure and jittable; vmap over any of params / scen / key. Every cfg.log_every-th step is logged.
-    A step that makes the state non-finite or larger than DIVERGED freezes the run (alive = False).
-    """
+def _rollout_seeded(params: Params, scen: Scenario, seed, cfg: SimConfig):
+    """The time loop on any trailing batch shape: leaves of params / scen / seed are per-run arrays
+    with the run axes LAST ((6,) -> (6, B), () -> (B,); seed (2, *batch)), so each kernel works on
+    contiguous (n, B) blocks. Returns (Record stacked over T first, final State), batch axes last."""
     dtype = cfg.jnp_dtype
     nom = nominal_of(params, scen)
     dt = jnp.asarray(cfg.dt, dtype)
     k = cfg.log_every
-    seed = noise_seed(key)
     stage_frac = jnp.array([0.0, 0.5, 1.0], dtype)
     exo_at = jax.vmap(lambda tt: exogenous(params, scen, tt, 0.25 * cfg.dt))
 
@@ -306,8 +303,9 @@ def rollout(params: Params, scen: Scenario, key, cfg: SimConfig):
         new, rec = rk4_step(f, cont, dt, pick(0), pick(1), pick(2))
         if kf is not None:
             new = new._replace(kf=_kf_predict(kf, y, new.u_int, pick(0), nom, params, cfg, dt))
+        run_ok = lambda a: jnp.all(a, axis=tuple(range(a.ndim - alive.ndim)))  # per run: over state axes
         leaves = jax.tree_util.tree_leaves(new)
-        ok = jnp.all(jnp.stack([jnp.all(jnp.isfinite(a)) for a in leaves])) & jnp.all(
+        ok = jnp.all(jnp.stack([run_ok(jnp.isfinite(a)) for a in leaves]), axis=0) & run_ok(
             jnp.abs(new.plant) < DIVERGED)
         keep = alive & ok
         new = jax.tree_util.tree_map(lambda a, b: jnp.where(keep, a, b), new, state)
@@ -325,9 +323,63 @@ def rollout(params: Params, scen: Scenario, key, cfg: SimConfig):
 
     if cfg.remat == "block":
         block = jax.checkpoint(block)
-    init = (initial_state(params, scen, cfg), jnp.array(True))
+    init = (initial_state(params, scen, cfg), jnp.ones(jnp.shape(nom.m), bool))
     (final, _), recs = jax.lax.scan(block, init, jnp.arange(cfg.n_records))
     return recs, final
+
+
+def rollout(params: Params, scen: Scenario, key, cfg: SimConfig):
+    """One closed-loop run. Returns (Record stacked over cfg.n_records samples, final State).
+
+    Pure and jittable; vmap over any of params / scen / key (or use ``rollout_batch``, faster).
+    Every cfg.log_every-th step is logged. A step that makes the state non-finite or larger than
+    DIVERGED freezes the run (alive = False).
+    """
+    return _rollout_seeded(params, scen, noise_seed(key), cfg)
+
+
+def default_lanes() -> int:
+    """Runs integrated side by side in ``rollout_batch``: 128 on CPU (the working set of one
+    derivative evaluation then stays in cache; measured fastest of 16..4096), all at once elsewhere."""
+    return 128 if jax.default_backend() == "cpu" else 0
+
+
+def rollout_batch(params: Params, scen: Scenario, keys, cfg: SimConfig, lanes: int | None = None):
+    """B runs at once: the same numbers as ``jax.vmap(rollout, in_axes=(0, 0, 0, None))``.
+
+    Every leaf of params and scen has a leading batch axis B (broadcast shared values first, e.g.
+    ``jnp.broadcast_to(x, (B,) + x.shape)``); keys (B,). Returns (recs, final) batch-first like the
+    vmap: Record leaves (B, T, ...), State leaves (B, ...).
+
+    Internally the batch axis is moved last (state (12, lanes), observer (12, 6, lanes)) so that
+    each kernel is a contiguous loop over runs, and the batch is cut into groups of ``lanes`` runs
+    (static; default ``default_lanes()``; 0 = all B together) integrated one group after another
+    (``lax.map``; B is padded up to a multiple of lanes with copies of run 0, dropped at the end).
+    """
+    if runs_estimator(cfg, "tsekf"):  # the TSEKF's matrix algebra is per run: plain vmap
+        return jax.vmap(rollout, in_axes=(0, 0, 0, None))(params, scen, keys, cfg)
+    B = keys.shape[0]
+    lanes = default_lanes() if lanes is None else lanes
+    lanes = B if lanes <= 0 or lanes >= B else lanes
+    groups = -(-B // lanes)
+    pad = groups * lanes - B
+    seeds = jax.vmap(noise_seed)(keys)
+
+    def grouped(a):  # (B, ...) -> (groups, ..., lanes)
+        a = jnp.asarray(a)
+        if pad:
+            a = jnp.concatenate([a, jnp.broadcast_to(a[:1], (pad,) + a.shape[1:])])
+        return jnp.moveaxis(a.reshape((groups, lanes) + a.shape[1:]), 1, -1)
+
+    def ungrouped(a):  # (groups, ..., lanes) -> (B, ...)
+        a = jnp.moveaxis(a, -1, 1)
+        return a.reshape((groups * lanes,) + a.shape[2:])[:B]
+
+    run = lambda args: _rollout_seeded(*args, cfg)
+    tree = jax.tree_util.tree_map(grouped, (params, scen, seeds))
+    out = jax.lax.map(run, tree) if groups > 1 else jax.tree_util.tree_map(
+        lambda a: a[None], run(jax.tree_util.tree_map(lambda a: a[0], tree)))
+    return jax.tree_util.tree_map(ungrouped, out)
 
 
 _rollout_jit = jax.jit(rollout)

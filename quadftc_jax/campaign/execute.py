@@ -1,4 +1,4 @@
-"""Run chunks of a campaign: one jitted vmap(rollout -> metrics) per (controller, chunk size).
+"""Run chunks of a campaign: one jitted rollout_batch -> vmap(metrics) per (controller, chunk size).
 
 A chunk is a fixed-size block of run indices (the last one padded by repeating its final run, then
 trimmed), so every chunk of a campaign hits the same compiled function. Two executors:
@@ -23,7 +23,7 @@ import numpy as np
 from .. import metrics
 from ..params import Params
 from ..pytree import cast_floats
-from ..sim import rollout
+from ..sim import rollout_batch
 from .sampling import build, run_keys, sample
 from .spec import CampaignSpec, from_dict
 
@@ -32,11 +32,12 @@ from .spec import CampaignSpec, from_dict
 def _chunk_fn(cfg):
     has_est = cfg.controller == "anftsmc" and cfg.estimator != "none"
 
-    def one(p, s, k):
-        recs, _ = rollout(p, s, k, cfg)
-        return metrics.compute(recs, s, p.ppf, cfg.horizon, has_est, cfg.monitor != "none")
+    def chunk(p, s, k):
+        recs, _ = rollout_batch(p, s, k, cfg)
+        m = lambda r, s1, ppf: metrics.compute(r, s1, ppf, cfg.horizon, has_est, cfg.monitor != "none")
+        return jax.vmap(m)(recs, s, p.ppf)
 
-    return jax.jit(jax.vmap(one))
+    return jax.jit(chunk)
 
 
 def chunk_indices(runs: int, chunk: int, k: int) -> np.ndarray:

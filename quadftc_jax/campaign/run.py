@@ -18,7 +18,7 @@ from tqdm import tqdm
 from ..config import ConfigError, gains_from_table
 from ..params import Params, validate_params
 from ..pytree import cast_floats
-from ..sim import rollout
+from ..sim import rollout_batch
 from . import execute, results
 from .sampling import build, check, run_keys, sample
 from .spec import DEFAULT, CampaignSpec
@@ -91,11 +91,11 @@ def save_trajectories(out: str, spec: CampaignSpec, params: Params, cols: dict, 
         worst = cols["run"][results.worst_runs(cols, c, k)].astype(int)
         rand = rng.choice(spec.runs, size=min(k, spec.runs), replace=False)
         idx = np.unique(np.concatenate([worst, rand]))
-        pad = np.concatenate([idx, idx[-1:]])  # batch >= 2: the same numerics as a campaign chunk
+        pad = np.concatenate([idx, idx[-1:]])  # batch >= 2, like every campaign chunk
         cfg = dataclasses.replace(spec.sim, controller=c)
         scen, p = build(spec, sample(spec, pad), params)
         with jax.enable_x64(cfg.dtype == "float64"):
-            recs = jax.jit(jax.vmap(lambda p, s, key, cfg=cfg: rollout(p, s, key, cfg)[0]))(
+            recs = jax.jit(lambda p, s, key, cfg=cfg: rollout_batch(p, s, key, cfg)[0])(
                 cast_floats(p, cfg.jnp_dtype), cast_floats(scen, cfg.jnp_dtype), run_keys(spec, pad))
         for j, i in enumerate(idx):
             fields = {f: np.asarray(getattr(recs, f))[j] for f in recs._fields}

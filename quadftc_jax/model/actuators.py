@@ -42,8 +42,8 @@ def saturate(f, ap: Actuators):
 
 
 def is_saturated(f_cmd, ap: Actuators):
-    """() bool: the demanded split leaves [f_min, f_max] on some motor."""
-    return jnp.any((f_cmd < ap.f_min) | (f_cmd > ap.f_max))
+    """() bool (or (*batch) for f_cmd (4, *batch)): the demanded split leaves [f_min, f_max] on some motor."""
+    return jnp.any((f_cmd < ap.f_min) | (f_cmd > ap.f_max), axis=0)
 
 
 def lag_rhs(f, f_cmd, ap: Actuators):

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from ..numerics import sincos
 from ..params import Vehicle
 
 
@@ -30,7 +31,7 @@ def gyro(omega):
 def thrust_axis(theta):
     """r3(Theta): third column of R_B^E for ZYX angles (phi, theta, psi), shape (3,) (eq 8, [D3d])."""
     phi, th, psi = theta[0], theta[1], theta[2]
-    cf, sf, ct, st, cp, sp = jnp.cos(phi), jnp.sin(phi), jnp.cos(th), jnp.sin(th), jnp.cos(psi), jnp.sin(psi)
+    (sf, cf), (st, ct), (sp, cp) = sincos(phi), sincos(th), sincos(psi)
     return jnp.stack([cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct])
 
 
@@ -42,7 +43,7 @@ def plant_rhs(x, force, torque, m, J, m_dot, J_dot, sigma, d, vehicle: Vehicle):
     (Omega^2 is Omega*Omega as printed in eq 7; the load terms -m_dot V/m, -J_dot Omega/J are [D3c].)
     """
     V, Om = x[3:6], x[9:12]
-    grav = jnp.zeros(3, x.dtype).at[2].set(vehicle.g)
+    grav = jnp.zeros_like(V).at[2].set(vehicle.g)
     V_dot = sigma[:3] * force / m - grav - (m_dot / m) * V + d[:3]
     Om_dot = (inertia_ratios(J) * gyro(Om) - vehicle.k_drag * Om * Om / J + sigma[3:] * torque / J
               - (J_dot / J) * Om + d[3:])
