@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import threading
@@ -27,6 +26,7 @@ def measure(devices: int, chunks: list[int], horizon: float, repeats: int) -> li
     import numpy as np
 
     from quadftc_jax import campaign
+    from quadftc_jax.bench import cpu_model
     from quadftc_jax.campaign.execute import run_chunk
     from quadftc_jax.params import Params
 
@@ -61,7 +61,7 @@ def measure(devices: int, chunks: list[int], horizon: float, repeats: int) -> li
                     "steps_per_run": spec.sim.n_steps, "first_round_s_incl_compile": first, "median_s": med,
                     "spread_s": [min(times), max(times)], "runs_per_s": runs / med,
                     "steps_per_s": runs * spec.sim.n_steps / med, "jax": jax.__version__,
-                    "jaxlib": jaxlib.__version__, "cpu": platform.processor() or platform.machine(),
+                    "jaxlib": jaxlib.__version__, "cpu": cpu_model(),
                     "cores": os.cpu_count(), "device_kind": devs[0].device_kind})
         print(f"devices={len(devs)} chunk/device={c:5d}  {runs / med:9.1f} runs/s  "
               f"{runs * spec.sim.n_steps / med / 1e6:6.3f} M steps/s  (first round {first:.1f} s)", flush=True)

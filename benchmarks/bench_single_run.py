@@ -32,19 +32,9 @@ import jax
 import jaxlib
 
 from quadftc_jax import Params, SimConfig, scenarios
+from quadftc_jax.bench import cpu_model
 from quadftc_jax.pytree import cast_floats
 from quadftc_jax.sim import rollout
-
-
-def cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def bench(controller: str, dtype: str, repeats: int, log_every: int) -> dict:

@@ -177,6 +177,8 @@ def cmd_tune(args) -> int:
     t = r["targets"]
     print(f"held-out mean cost (deployed sign): {100 * t['mean_cost_reduction_deployed']:.1f}% below the initial "
           f"gains; wrote gains.toml, report.json, report.md and plots to {args.out}")
+    return 0
+
 
 def cmd_bench(args) -> int:
     if args.repeats is not None and args.repeats < 1:
@@ -184,8 +186,6 @@ def cmd_bench(args) -> int:
     bench.run(args.out, quick=args.quick, repeats=args.repeats, gradient_part=False if args.no_gradient else None,
               select=bench.selection(args))
     print(f"wrote bench.json and bench_steps.png to {args.out}")
-
-
     return 0
 
 
