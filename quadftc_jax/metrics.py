@@ -193,11 +193,14 @@ def run_metrics(rec: Record, scen: Scenario, ppf: PPF, cfg: SimConfig) -> Metric
         return Metrics(*(np.asarray(a) for a in out))
 
 
-def _clean(x):
+def json_ready(x):
+    """JSON-ready copy: non-finite floats become None, numpy arrays lists, numpy scalars Python ones."""
+    if isinstance(x, dict):
+        return {k: json_ready(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [json_ready(v) for v in x]
     if isinstance(x, np.ndarray):
-        return [_clean(v) for v in x.tolist()] if x.ndim else _clean(x.item())
-    if isinstance(x, list):
-        return [_clean(v) for v in x]
+        return json_ready(x.tolist())
     if isinstance(x, (bool, np.bool_)):
         return bool(x)
     if isinstance(x, (int, np.integer)):
@@ -209,7 +212,7 @@ def _clean(x):
 
 def to_jsonable(m: Metrics) -> dict:
     """Metrics as a JSON-ready dict: non-finite values become None, events are labelled."""
-    d = {k: _clean(np.asarray(v)) for k, v in m._asdict().items()}
+    d = {k: json_ready(np.asarray(v)) for k, v in m._asdict().items()}
     d["crash_reason"] = CRASH_REASONS[int(np.asarray(m.crash_reason))]
     d["event_labels"] = list(EVENT_LABELS)
     return d

@@ -20,7 +20,7 @@ import os
 
 import numpy as np
 
-from ..metrics import CRASH_REASONS, EVENT_LABELS
+from ..metrics import CRASH_REASONS, EVENT_LABELS, json_ready
 from ..model.faults import CHANNELS
 from .spec import AXES, CampaignSpec
 
@@ -167,16 +167,6 @@ def percentiles(x: np.ndarray) -> dict:
     return {"n": int(f.size), "p50": float(p50), "p90": float(p90), "p99": float(p99), "max": float(f.max())}
 
 
-def _json(v):
-    if isinstance(v, (bool, np.bool_)):
-        return bool(v)
-    if isinstance(v, (np.integer, int)):
-        return int(v)
-    if isinstance(v, (float, np.floating)):
-        return float(v) if math.isfinite(v) else None
-    return str(v)
-
-
 def worst_runs(cols: dict, controller: str, n: int) -> np.ndarray:
     """Row numbers of the n worst runs of a controller: failures first, then by max PPF ratio."""
     rows = np.nonzero(cols["controller"] == controller)[0]
@@ -204,7 +194,7 @@ def summarise(cols: dict, spec: CampaignSpec, quantities: list[str], n_worst: in
             "survival_rate": alive / int(sel.sum()), "survival_wilson95": list(wilson(alive, int(sel.sum()))),
             "crash_reasons": {r: int(np.sum(reasons == r)) for r in CRASH_REASONS[1:]},
             "metrics": {k: percentiles(cols[k][sel]) for k in metric_cols},
-            "worst": [{k: _json(cols[k][i]) for k in keep} for i in worst_runs(cols, c, n_worst)]}
+            "worst": [{k: json_ready(cols[k][i]) for k in keep} for i in worst_runs(cols, c, n_worst)]}
     if len(spec.controllers) == 2:
         a, b = spec.controllers
         sa, sb = (cols["success"][cols["controller"] == c].astype(bool) for c in (a, b))

@@ -8,25 +8,9 @@ import os
 
 import numpy as np
 
+from ..metrics import json_ready
 from .objective import TERMS, cvar
 from .plots import loss_curves, trajectories
-
-
-def clean(x):
-    """JSON-ready copy: non-finite floats become None (as in metrics.json), numpy scalars become Python."""
-    if isinstance(x, dict):
-        return {k: clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [clean(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return clean(x.tolist())
-    if isinstance(x, (bool, np.bool_)):
-        return bool(x)
-    if isinstance(x, (int, np.integer)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        return float(x) if np.isfinite(x) else None
-    return x
 
 
 def _f(x):
@@ -170,7 +154,7 @@ def markdown(r: dict) -> str:
 
 def write_report(out: str, report: dict, p, st, gf, evals) -> None:
     with open(os.path.join(out, "report.json"), "w") as f:
-        json.dump(clean(report), f, indent=2, allow_nan=False)
+        json.dump(json_ready(report), f, indent=2, allow_nan=False)
     with open(os.path.join(out, "report.md"), "w") as f:
         f.write(markdown(report))
     loss_curves(os.path.join(out, "loss_curve.png"), st, gf, p.n_runs)
