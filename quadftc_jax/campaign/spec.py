@@ -19,8 +19,6 @@ Grid leaves form a full-factorial design; run i takes cell i mod n_cells (first 
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 import math
 import os
 import tomllib
@@ -92,7 +90,7 @@ class CampaignSpec:
     sim: SimConfig
     dists: tuple[Dist, ...]
     n_faults: int  # number of [[vary.fault]] entries
-    raw: dict  # the normalised config (what config.toml records; its hash guards --resume)
+    raw: dict  # the normalised config (recorded in manifest.json; its digest guards --resume)
 
     @property
     def grid(self) -> tuple[Dist, ...]:
@@ -101,9 +99,6 @@ class CampaignSpec:
     @property
     def n_cells(self) -> int:
         return int(np.prod([len(d.values) for d in self.grid])) if self.grid else 1
-
-    def digest(self) -> str:
-        return hashlib.sha256(json.dumps(self.raw, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def _number(v, where):
