@@ -11,6 +11,7 @@ import time
 import numpy as np
 
 from . import bench, claims, metrics, plots
+from .campaign.run import versions
 from .config import ConfigError, load_gains, load_toml
 from .params import CONTROLLERS, Params, SimConfig
 from .pytree import replace
@@ -21,13 +22,6 @@ DEFAULT_TUNE = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__fi
                             "tune_paper.toml")
 NPZ_FIELDS = ("t", "pos", "vel", "att", "omega", "e_pos", "e_att", "att_ref", "U", "Uz", "U_R", "sigma",
               "sigma_hat", "m", "m_hat", "J", "J_hat", "mu", "S", "d_hat", "alive", "sigma_mon", "f_cmd", "f_motor", "sat")
-
-
-def _versions() -> dict:
-    import jax
-    import jaxlib
-
-    return {"jax": jax.__version__, "jaxlib": jaxlib.__version__, "numpy": np.__version__}
 
 
 def _write_json(path, obj):
@@ -51,7 +45,7 @@ def cmd_reproduce(args) -> int:
     out = args.out
     os.makedirs(out, exist_ok=True)
     scen, params = get("paper"), Params.paper()
-    recs, mets, out_json = {}, {}, {"scenario": "paper", "seed": args.seed, "versions": _versions()}
+    recs, mets, out_json = {}, {}, {"scenario": "paper", "seed": args.seed, "versions": versions()}
     for c in CONTROLLERS:  # ANFTSMC (RBFNN fed) carries the TSEKF as passive monitor for Fig. 5
         cfg = SimConfig(controller=c, log_every=1, dtype="float64" if args.float64 else "float32",
                         monitor="tsekf" if c == "anftsmc" else "none")
@@ -98,7 +92,7 @@ def cmd_simulate(args) -> int:
     save_trajectory(os.path.join(args.out, "trajectory.npz"), rec)
     _write_json(os.path.join(args.out, "metrics.json"),
                 {**metrics.to_jsonable(m), "controller": cfg.controller, "seed": seed, "wall_s_incl_compile": wall,
-                 "versions": _versions()})
+                 "versions": versions()})
     plots.single_run(cfg.controller, rec, params.ppf, args.out)
     print(f"{cfg.controller}: crash={bool(m.crash)} ({metrics.CRASH_REASONS[int(m.crash_reason)]}) "
           f"rms_pos={np.round(m.rms_pos, 4)} m ppf_ratio={np.round(m.ppf_ratio, 3)} "
