@@ -60,3 +60,23 @@ def test_observer_converges_to_constant_fault():
 def test_observer_no_fault_stays_at_one():
     sh = _run(np.ones(6), T=5.0)
     np.testing.assert_allclose(sh[-1000:].mean(0), 1.0, atol=0.03)
+
+
+def test_weight_projection_freezes_w_at_the_bound_only_when_it_grows():
+    """§8's projection: W-hat-dot = 0 once |W-hat| >= W-bar and W-hat . W-hat-dot > 0, else the raw law."""
+    op = cast_floats(ObserverParams.paper(), jnp.float32)
+    veh = cast_floats(Vehicle.paper(), jnp.float32)
+    X2, U6 = jnp.full(6, 0.1), jnp.array([1.0, -2.0, 40.0, 0.3, -0.2, 0.1])
+    m, J = jnp.float32(4.0), jnp.array([0.14, 0.14, 0.12])
+    base = observer_init(X2, jnp.float32).at[0].add(0.05)  # X2-hat != X2: the law drives W
+    rhs = lambda obs: observer_rhs(obs, X2, U6, m, J, veh.k_drag, veh.g, op)
+    raw = rhs(base)[1:6]
+    assert float(jnp.abs(raw).max()) > 0
+    big = 1.01 * float(op.W_bar) / float(jnp.linalg.norm(raw))
+    # W-a = W removes the leakage term, so W-dot stays the raw law: W parallel (growing) or antiparallel
+    at = lambda W: base.at[1:6].set(W).at[6:11].set(W)
+    grow, shrink = at(big * raw), at(-big * raw)
+    np.testing.assert_array_equal(np.asarray(rhs(grow)[1:6]), 0.0)
+    np.testing.assert_allclose(np.asarray(rhs(shrink)[1:6]), np.asarray(raw), rtol=1e-6)
+    g = jax.grad(lambda o: jnp.sum(rhs(o) ** 2))(grow)  # the gate carries no gradient, and no NaN
+    assert np.all(np.isfinite(np.asarray(g)))
