@@ -26,6 +26,7 @@ from .model.faults import sigma_at
 from .model.payload import load_at
 from .model.reference import reference_at
 from .model.sensors import measure
+from .numerics import usum
 from .params import Params, SimConfig, validate_config, validate_params
 from .pytree import cast_floats
 from .scenarios import Scenario, motor_fault_active, paper, validate_scenario
@@ -265,6 +266,18 @@ def _kf_predict(kf, y, u_int, exo: Exo, nom: Nominal, params: Params, cfg: SimCo
                          damp)
 
 
+def run_ok(state: State, batch_ndim: int):
+    """Per run (shape = the trailing ``batch_ndim`` axes): every entry of every leaf finite and every
+    |plant entry| < DIVERGED. Computed as one sum per run (a NaN or inf anywhere makes it non-finite;
+    a finite sum can overflow only if some entry is already near 1e38 / 100) ending in a sqrt:
+    XLA:CPU fuses cheap producers into each element of a broadcasting consumer, and ``where(keep, .)``
+    over the (12, 6, B) observer would otherwise recompute the sum (or a reduce) for every entry."""
+    rows = lambda a: jnp.abs(a.reshape((-1,) + a.shape[a.ndim - batch_ndim:]))
+    total = sum(usum(rows(a)) for a in jax.tree_util.tree_leaves(state))
+    total = total + usum(jnp.where(rows(state.plant) < DIVERGED, 0.0, jnp.inf))
+    return jnp.isfinite(jnp.sqrt(jax.lax.stop_gradient(total)))
+
+
 def rk4_step(f, state, dt, at_start, at_mid, at_end):
     """Classical RK4 on a pytree state; f(state, arg) -> (state_dot, aux), where arg describes the
     stage's instant (the time, or precomputed time signals). Returns (new, aux at stage 1)."""
@@ -289,11 +302,12 @@ def _rollout_seeded(params: Params, scen: Scenario, seed, cfg: SimConfig):
     stage_frac = jnp.array([0.0, 0.5, 1.0], dtype)
     exo_at = jax.vmap(lambda tt: exogenous(params, scen, tt, 0.25 * cfg.dt))
 
+    def inputs(i):  # time-only signals of step i: Exo at its 3 stage instants, and its disturbance
+        return exo_at(i.astype(dtype) * dt + stage_frac * dt), disturbance(seed, i, scen.noise, dtype)
+
     def step(carry, i):
-        state, alive = carry
-        exo = exo_at(i.astype(dtype) * dt + stage_frac * dt)  # the 3 stage instants at once
+        state, alive, (exo, d) = carry
         pick = lambda j: jax.tree_util.tree_map(lambda a: a[j], exo)
-        d = disturbance(seed, i, scen.noise, dtype)
         kf = state.kf
         if kf is not None:  # discrete TSEKF at the step rate: update, hold sigma-hat over the step, predict
             kf, y = _kf_update(kf, state.plant, seed, i, params, scen)
@@ -303,13 +317,9 @@ def _rollout_seeded(params: Params, scen: Scenario, seed, cfg: SimConfig):
         new, rec = rk4_step(f, cont, dt, pick(0), pick(1), pick(2))
         if kf is not None:
             new = new._replace(kf=_kf_predict(kf, y, new.u_int, pick(0), nom, params, cfg, dt))
-        run_ok = lambda a: jnp.all(a, axis=tuple(range(a.ndim - alive.ndim)))  # per run: over state axes
-        leaves = jax.tree_util.tree_leaves(new)
-        ok = jnp.all(jnp.stack([run_ok(jnp.isfinite(a)) for a in leaves]), axis=0) & run_ok(
-            jnp.abs(new.plant) < DIVERGED)
-        keep = alive & ok
+        keep = alive & run_ok(new, alive.ndim)
         new = jax.tree_util.tree_map(lambda a, b: jnp.where(keep, a, b), new, state)
-        return (new, keep), rec._replace(alive=alive)
+        return (new, keep, inputs(i + 1)), rec._replace(alive=alive)
 
     if cfg.remat == "step":
         step = jax.checkpoint(step)
@@ -323,8 +333,8 @@ def _rollout_seeded(params: Params, scen: Scenario, seed, cfg: SimConfig):
 
     if cfg.remat == "block":
         block = jax.checkpoint(block)
-    init = (initial_state(params, scen, cfg), jnp.ones(jnp.shape(nom.m), bool))
-    (final, _), recs = jax.lax.scan(block, init, jnp.arange(cfg.n_records))
+    init = (initial_state(params, scen, cfg), jnp.ones(jnp.shape(nom.m), bool), inputs(jnp.asarray(0)))
+    (final, _, _), recs = jax.lax.scan(block, init, jnp.arange(cfg.n_records))
     return recs, final
 
 
