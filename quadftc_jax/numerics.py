@@ -15,6 +15,18 @@ def usum(x, axis=0):
     return out
 
 
+def once(x):
+    """x unchanged (x / (0 x + 1) is exact for finite x; +-inf becomes NaN), but computed once.
+
+    XLA:CPU fuses chains of cheap elementwise ops (add, mul, select: a polynomial, a sum of slices)
+    into every consumer, and into every element of a consumer that broadcasts or picks rows: a sin
+    used by three rows of r3 and by the Euler kinematics was evaluated several times over, a
+    per-run sum once per entry of a (12, 6, B) array. A float divide of two full-size operands
+    counts as expensive, so XLA computes its fusion once and stores it. Measured on the batched
+    loop (float32, batch 1024, one core): 552k -> 679k steps/s for the trigonometry alone."""
+    return x / (x * 0.0 + 1.0)
+
+
 # Cheap float32 trigonometry. XLA:CPU lowers sin, cos, atan2 and asin to scalar libm calls (measured
 # 83, 27 and 41 M/s against 376 M/s for its vectorised exp); these are branch-free polynomials that
 # vectorise over the batch. Coefficients: Cephes sinf/cosf/atanf (S. Moshier), about 1 ulp on the
@@ -38,7 +50,7 @@ def sincos(x):
     q = k.astype(jnp.int32) & 3
     sin = jnp.where(q == 0, s, jnp.where(q == 1, c, jnp.where(q == 2, -s, -c)))
     cos = jnp.where(q == 0, c, jnp.where(q == 1, -s, jnp.where(q == 2, -c, s)))
-    return sin, cos
+    return once(sin), once(cos)
 
 
 def atan2(y, x):
@@ -55,7 +67,7 @@ def atan2(y, x):
     a = jnp.where(big, a + jnp.pi / 4, a)
     a = jnp.where(ay > ax, jnp.pi / 2 - a, a)
     a = jnp.where(x < 0, jnp.pi - a, a)
-    return jnp.where(y < 0, -a, a)
+    return once(jnp.where(y < 0, -a, a))
 
 
 def asin(v):

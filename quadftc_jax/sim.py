@@ -26,7 +26,7 @@ from .model.faults import sigma_at
 from .model.payload import load_at
 from .model.reference import reference_at
 from .model.sensors import measure
-from .numerics import usum
+from .numerics import once, usum
 from .params import Params, SimConfig, validate_config, validate_params
 from .pytree import cast_floats
 from .scenarios import Scenario, motor_fault_active, paper, validate_scenario
@@ -269,13 +269,12 @@ def _kf_predict(kf, y, u_int, exo: Exo, nom: Nominal, params: Params, cfg: SimCo
 def run_ok(state: State, batch_ndim: int):
     """Per run (shape = the trailing ``batch_ndim`` axes): every entry of every leaf finite and every
     |plant entry| < DIVERGED. Computed as one sum per run (a NaN or inf anywhere makes it non-finite;
-    a finite sum can overflow only if some entry is already near 1e38 / 100) ending in a sqrt:
-    XLA:CPU fuses cheap producers into each element of a broadcasting consumer, and ``where(keep, .)``
-    over the (12, 6, B) observer would otherwise recompute the sum (or a reduce) for every entry."""
+    a finite sum can overflow only if some entry is already near 1e38 / 100), computed ``once``:
+    else ``where(keep, .)`` over the (12, 6, B) observer recomputes it for every entry."""
     rows = lambda a: jnp.abs(a.reshape((-1,) + a.shape[a.ndim - batch_ndim:]))
     total = sum(usum(rows(a)) for a in jax.tree_util.tree_leaves(state))
     total = total + usum(jnp.where(rows(state.plant) < DIVERGED, 0.0, jnp.inf))
-    return jnp.isfinite(jnp.sqrt(jax.lax.stop_gradient(total)))
+    return jnp.isfinite(once(total))
 
 
 def rk4_step(f, state, dt, at_start, at_mid, at_end):

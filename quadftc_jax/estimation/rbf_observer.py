@@ -6,11 +6,10 @@ Observer state, one (12, 6) array: row 0 is X2-hat (estimate of X2 = (V, Omega))
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 
 from ..model.dynamics import gyro, inertia_ratios
-from ..numerics import usum
+from ..numerics import once, usum
 from ..params import ObserverParams
 
 N_NEURONS = 5
@@ -40,16 +39,6 @@ def estimates(obs, X2, op: ObserverParams):
     return sigma_hat, D_hat, phi, err
 
 
-def _per_run_gate(freeze):
-    """0.0 where ``freeze``, else 1.0, shape (*batch); multiplying by it equals ``where(freeze, 0, .)``
-    for finite values. Written through sqrt (exact on 0 and 1, no gradient: the gate is piecewise
-    constant) because XLA:CPU fuses cheap producers into every element of a broadcasting consumer:
-    a plain ``where`` recomputed the two 30-term sums of the projection test for each of the 30 W
-    rows (x 128 runs), and the observer took 40 % of the loop. sqrt counts as expensive, so the gate
-    is computed once per run (measured: 361k -> 429k steps/s per core at batch 1024)."""
-    return jax.lax.stop_gradient(jnp.sqrt(jnp.where(freeze, 0.0, 1.0)))
-
-
 def observer_rhs(obs, X2, U6, m, J, k_drag, g, op: ObserverParams, est=None):
     """d/dt of the observer state (12, 6).
 
@@ -67,7 +56,7 @@ def observer_rhs(obs, X2, U6, m, J, k_drag, g, op: ObserverParams, est=None):
     Pa_err = op.P * a * err
     W_dot = -op.k1 * phi[:, None] * Pa_err[None, :] - op.k4 * (W - Wa)
     freeze = (usum(usum(W * W)) >= op.W_bar**2) & (usum(usum(W * W_dot)) > 0)  # |W| at W-bar and growing
-    W_dot = W_dot * _per_run_gate(freeze)
+    W_dot = W_dot * once(jnp.where(freeze, 0.0, 1.0))  # where(freeze, 0, W_dot), the gate computed once per run
     Wa_dot = op.k2 * (W - Wa)
     eps_dot = -op.k3 * Pa_err
     return jnp.concatenate([X2h_dot[None], W_dot, Wa_dot, eps_dot[None]])
