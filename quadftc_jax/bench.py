@@ -43,6 +43,7 @@ def meta() -> dict:
     return {"jax": jax.__version__, "jaxlib": jaxlib.__version__, "numpy": np.__version__, "cpu": cpu_model(),
             "cores": os.cpu_count(), "backend": jax.default_backend(), "device_kind": jax.devices()[0].device_kind,
             "n_devices": jax.local_device_count(), "python": platform.python_version(),
+            "cores_used": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
             "load_avg_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None}
 
 
@@ -181,31 +182,24 @@ def elementwise_rates(n: int = 1 << 16) -> dict:
 
 
 def step_cost(controller: str = "anftsmc", lanes: int = 128) -> dict:
-    """XLA cost_analysis of one RK4 step (time signals, 4 derivative evaluations, divergence check)
-    of ``lanes`` batch-last runs, per run: flops and transcendentals."""
+    """XLA cost_analysis of one step of the batched loop (``sim.step_fn``: time signals, 4 derivative
+    evaluations, divergence check) on ``lanes`` batch-last runs, per run: flops and transcendentals."""
     import jax
     import jax.numpy as jnp
 
     from . import sim
-    from .model.disturbance import disturbance
 
     p, s, keys = batch_inputs(lanes, "float32")
     cfg = sim.SimConfig(controller=controller, horizon=1e-3, log_every=1)
     last = lambda t: jax.tree_util.tree_map(lambda a: jnp.moveaxis(a, 0, -1), t)
     p, s = last(p), last(s)
     seed = jnp.moveaxis(jax.vmap(sim.noise_seed)(keys), 0, -1)
-
-    def one_step(state, i):
-        nom = sim.nominal_of(p, s)
-        dt = jnp.float32(cfg.dt)
-        ex = [sim.exogenous(p, s, i * dt + f * dt, 0.25 * cfg.dt) for f in (0.0, 0.5, 1.0)]
-        d = disturbance(seed, i, s.noise, jnp.float32)
-        f = lambda st, e: sim.derivative(st, e, d, p, s, nom, cfg)
-        new, _ = sim.rk4_step(f, state, dt, *ex)
-        return new
-
-    st = sim.initial_state(p, s, cfg)
-    ca = jax.jit(one_step).lower(st, jnp.int32(3)).compile().cost_analysis()
+    one_step = lambda p, s, seed, carry, i: sim.step_fn(p, s, seed, cfg)(carry, i)[0]
+    carry = jax.eval_shape(lambda: (sim.initial_state(p, s, cfg), jnp.ones(lanes, bool)))  # shapes only
+    # inputs as arguments (closed-over constants get folded at compile time); LLVM at -O0: the HLO
+    # passes, and so the counts, are the same, and the compile is faster (2.2 s against 3.7 s)
+    ca = jax.jit(one_step).lower(p, s, seed, carry, jnp.int32(3)).compile(
+        {"xla_backend_optimization_level": 0}).cost_analysis()
     ca = ca[0] if isinstance(ca, list) else ca
     return {"controller": controller, "lanes": lanes, "flops_per_step": ca.get("flops", 0.0) / lanes,
             "transcendentals_per_step": ca.get("transcendentals", 0.0) / lanes,
@@ -223,61 +217,66 @@ def bound(cost: dict, rates: dict, devices: int) -> float:
 def gradient(runs: int, horizon: float, remat: bool, dtype: str = "float32", max_temp_bytes: float = 8 * 2**30) -> dict:
     """Time and memory of one gradient of a simple tuning-style loss, mean over runs of the integrated
     squared position error, w.r.t. all ANFTSMC gains (alpha, beta, k1, k2, q, p, delta, c, eps), for
-    ``runs`` paper runs (each its own noise key) over ``horizon`` s. The loss accumulates in the
-    carry; ``remat`` wraps the RK4 step in jax.checkpoint. (quadftc_jax.tune owns the real loss.)
-    Not run (run_s None) when XLA plans more than ``max_temp_bytes`` of temporaries."""
+    ``runs`` paper runs (each its own noise key) over ``horizon`` s, the runs split over the local
+    devices (``DeviceRunner``: one shard's gradient per device, side by side). The loss accumulates in
+    the carry of ``sim.step_fn``; ``remat`` wraps the step in jax.checkpoint. (quadftc_jax.tune owns
+    the real loss.) Not run (run_s None) when XLA plans more than ``max_temp_bytes`` of temporaries."""
     import resource
 
     import jax
     import jax.numpy as jnp
+    import numpy as np
 
     from . import sim
-    from .model.disturbance import disturbance
+    from .parallel import DeviceRunner
     from .params import SimConfig
     from .pytree import replace
 
     cfg = SimConfig(horizon=horizon, log_every=1, dtype=dtype)
-    with jax.enable_x64(dtype == "float64"):
-        p, s, keys = batch_inputs(runs, dtype)
-        last = lambda t: jax.tree_util.tree_map(lambda a: jnp.moveaxis(a, 0, -1), t)
-        seed = jnp.moveaxis(jax.vmap(sim.noise_seed)(keys), 0, -1)
-        jd = cfg.jnp_dtype
+    ndev = max(d for d in range(1, jax.local_device_count() + 1) if runs % d == 0)  # equal shards, no padding
+    last = lambda t: jax.tree_util.tree_map(lambda a: jnp.moveaxis(a, 0, -1), t)
 
-        def loss(gains, params, scen):
-            params = replace(params, nftsm=gains)
-            pl, sl = last(params), last(scen)
-            nom = sim.nominal_of(pl, sl)
-            dt = jnp.asarray(cfg.dt, jd)
+    def shard_grad(gains, params, scen, keys):  # batch-first shard of the runs
+        def loss(gains):
+            pl, sl = last(replace(params, nftsm=gains)), last(scen)
+            loop_step = sim.step_fn(pl, sl, jnp.moveaxis(jax.vmap(sim.noise_seed)(keys), 0, -1), cfg)
 
             def step(carry, i):
-                state, acc = carry
-                ex = [sim.exogenous(pl, sl, i.astype(jd) * dt + f * dt, 0.25 * cfg.dt) for f in (0.0, 0.5, 1.0)]
-                d = disturbance(seed, i, sl.noise, jd)
-                f = lambda st, e: sim.derivative(st, e, d, pl, sl, nom, cfg)
-                new, rec = sim.rk4_step(f, state, dt, *ex)
-                return (new, acc + dt * jnp.sum(rec.e_pos**2, axis=0)), None
+                loop, acc = carry
+                loop, rec = loop_step(loop, i)
+                return (loop, acc + cfg.dt * jnp.sum(rec.e_pos**2, axis=0)), None
 
             step = jax.checkpoint(step) if remat else step
-            init = (sim.initial_state(pl, sl, cfg), jnp.zeros(runs, jd))
+            init = ((sim.initial_state(pl, sl, cfg), jnp.ones(keys.shape[0], bool)),
+                    jnp.zeros(keys.shape[0], cfg.jnp_dtype))
             (_, acc), _ = jax.lax.scan(step, init, jnp.arange(cfg.n_steps))
-            return jnp.mean(acc)
+            return jnp.sum(acc) / runs  # this shard's part of the mean over all runs
 
-        g = jax.jit(jax.value_and_grad(loss))
+        val, grads = jax.value_and_grad(loss)(gains)
+        return val[None], grads
+
+    with jax.enable_x64(dtype == "float64"):
+        p, s, keys = batch_inputs(runs, dtype)
+        runner = DeviceRunner(shard_grad, devices=jax.local_devices()[:ndev])
         t0 = time.perf_counter()
-        compiled = g.lower(p.nftsm, p, s).compile()
+        execs = runner.compile(p.nftsm, p, s, keys, side_by_side=False)  # two at once: 3.1 GB RSS at 5 s
         compile_s = time.perf_counter() - t0
-        mem = compiled.memory_analysis()
-        temp = getattr(mem, "temp_size_in_bytes", None) if mem is not None else None
+        rss_compiled = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # high-water mark so far
+        mems = [e.memory_analysis() for e in execs]
+        temp = None if None in mems else sum(getattr(m, "temp_size_in_bytes", 0) for m in mems)
         val, run_s, finite = float("nan"), None, None
         if temp is None or temp <= max_temp_bytes:
             t0 = time.perf_counter()
-            val, grads = jax.block_until_ready(compiled(p.nftsm, p, s))
+            vals, grads = runner(p.nftsm, p, s, keys)
             run_s = time.perf_counter() - t0
-            finite = all(bool(jnp.all(jnp.isfinite(a))) for a in jax.tree_util.tree_leaves(grads))
+            val = float(vals.sum())
+            finite = all(bool(np.all(np.isfinite(a))) for a in jax.tree_util.tree_leaves(grads))
+        runner.close()
     return {"runs": runs, "horizon_s": horizon, "steps": cfg.n_steps, "remat": remat, "dtype": dtype,
-            "loss": "mean over runs of integral |e_pos|^2 dt (benchmark's own)", "loss_value": float(val),
+            "devices": ndev, "loss": "mean over runs of integral |e_pos|^2 dt (benchmark's own)", "loss_value": val,
             "grad_finite": finite, "compile_s": compile_s, "run_s": run_s,
-            "xla_temp_bytes": temp, "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}
+            "xla_temp_bytes": temp, "peak_rss_after_compile_bytes": rss_compiled,
+            "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}
 
 
 def worker(out_path: str, quick: bool, repeats: int, part: str, select: dict | None = None) -> None:
@@ -287,7 +286,7 @@ def worker(out_path: str, quick: bool, repeats: int, part: str, select: dict | N
 
     m = meta()
     recs = []
-    ndev = jax.local_device_count()
+    ndev, cores = jax.local_device_count(), os.cpu_count() or 1
     if part == "grad":
         for remat in (True, False):
             recs.append({"kind": "gradient", **gradient(64, 25.0, remat), **m})
@@ -308,8 +307,9 @@ def worker(out_path: str, quick: bool, repeats: int, part: str, select: dict | N
                 for b in batches:
                     if ndev > 1 and b < MIN_MULTI_BATCH:
                         continue
-                    recs.append({"kind": "throughput", **bench_jax(c, dt, b, quick, repeats), **m})
-                    print(_row(recs[-1]), flush=True)
+                    if not (quick and ndev == 1 < cores and b >= MIN_MULTI_BATCH):  # quick: big batches on all cores only
+                        recs.append({"kind": "throughput", **bench_jax(c, dt, b, quick, repeats), **m})
+                        print(_row(recs[-1]), flush=True)
                     if ndev == 1 and (not quick or dt == "float32"):
                         recs.append({"kind": "throughput", **bench_numpy(c, dt, b, quick, repeats), **m})
                         print(_row(recs[-1]), flush=True)
@@ -332,7 +332,11 @@ def _spawn(devices: int, quick: bool, repeats: int, part: str, tmp: str, select:
     for k, v in (select or {}).items():
         if v:
             cmd += [f"--{k}", *map(str, v)]
-    subprocess.run(cmd + (["--quick"] if quick else []), env=env, check=True)
+    # one device = one core: that worker is pinned before XLA starts its thread pool (unpinned, the pool
+    # spread even a single run's kernels over the cores: batch 1 ran at 49.6k steps/s against 52k pinned)
+    one = {min(os.sched_getaffinity(0))} if devices == 1 and hasattr(os, "sched_setaffinity") else None
+    subprocess.run(cmd + (["--quick"] if quick else []), env=env, check=True,
+                   preexec_fn=(lambda: os.sched_setaffinity(0, one)) if one else None)
     with open(path) as f:
         return json.load(f)
 
@@ -398,8 +402,8 @@ def run(out: str, quick: bool = False, repeats: int | None = None, gradient_part
             print(f"-- {devices} device(s)", flush=True)
             records += _spawn(devices, quick, repeats, "throughput", tmp, select)
         if (not quick) if gradient_part is None else gradient_part:
-            print("-- gradient, 64 runs x 25 s (with and without jax.checkpoint)", flush=True)
-            records += _spawn(1, quick, repeats, "grad", tmp)
+            print(f"-- gradient, 64 runs x 25 s on {cores} device(s) (with and without jax.checkpoint)", flush=True)
+            records += _spawn(cores, quick, repeats, "grad", tmp)
     summary = summarise(records)
     result = {"records": records, "summary": summary}
     with open(os.path.join(out, "bench.json"), "w") as f:
@@ -433,7 +437,8 @@ def table(result: dict) -> str:
             took = f"{r['run_s']:.1f} s" if r["run_s"] is not None else "not run (memory)"
             lines.append(f"\ngradient {r['runs']} runs x {r['horizon_s']} s, checkpoint={r['remat']}: "
                          f"{took} (+{r['compile_s']:.1f} s compile), XLA temp "
-                         f"{(r['xla_temp_bytes'] or 0) / 2**30:.2f} GiB, peak RSS {r['peak_rss_bytes'] / 2**30:.2f} GiB")
+                         f"{(r['xla_temp_bytes'] or 0) / 2**30:.2f} GiB, peak RSS {r['peak_rss_bytes'] / 2**30:.2f} GiB "
+                         f"({r['peak_rss_after_compile_bytes'] / 2**30:.2f} GiB already after the compile)")
     lim = next((r for r in recs if r.get("kind") == "limits"), None)
     if lim:
         c = lim["step_cost"].get("anftsmc")

@@ -53,16 +53,18 @@ class DeviceRunner:
             self._compiled[key] = jitted.lower(*args).compile()
         return self._compiled[key]
 
-    def compile(self, *args, batch: int | None = None):
-        """Compile for every device (in the threads, side by side) without running."""
+    def compile(self, *args, batch: int | None = None, side_by_side: bool = True):
+        """Compile for every device (in the threads, side by side, or one after another: less peak
+        memory for a big program) without running; returns the executables (one per device, e.g.
+        for ``memory_analysis``)."""
         shards = self._shards(args, batch)[1]
         x64 = jax.config.jax_enable_x64  # a thread-local setting: carried into the threads
 
         def one(i):
             with jax.enable_x64(x64):
-                self._executable(i, jax.device_put(shards[i], self.devices[i]))
+                return self._executable(i, jax.device_put(shards[i], self.devices[i]))
 
-        list(self._pool.map(one, range(len(self.devices))))
+        return list(self._pool.map(one, range(len(self.devices))) if side_by_side else map(one, range(len(self.devices))))
 
     def _run_one(self, i, args, x64):
         with jax.enable_x64(x64):

@@ -290,22 +290,29 @@ def rk4_step(f, state, dt, at_start, at_mid, at_end):
     return new, aux
 
 
-def _rollout_seeded(params: Params, scen: Scenario, seed, cfg: SimConfig):
-    """The time loop on any trailing batch shape: leaves of params / scen / seed are per-run arrays
-    with the run axes LAST ((6,) -> (6, B), () -> (B,); seed (2, *batch)), so each kernel works on
-    contiguous (n, B) blocks. Returns (Record stacked over T first, final State), batch axes last."""
+def step_inputs(params: Params, scen: Scenario, seed, i, cfg: SimConfig):
+    """The time-only signals of step i: (Exo at the step's 3 RK4 stage instants t_i, t_i + dt/2,
+    t_i + dt, stacked on a leading axis of 3; the disturbance d (6, *batch), held over the step).
+
+    Computed ``once``: else XLA:CPU re-evaluates them inside every kernel of the four stages that
+    reads them (28 % of the batched loop's time)."""
+    dtype = cfg.jnp_dtype
+    t = (jnp.asarray(i).astype(dtype) + jnp.array([0.0, 0.5, 1.0], dtype)) * jnp.asarray(cfg.dt, dtype)
+    exo = jax.vmap(lambda tt: exogenous(params, scen, tt, 0.25 * cfg.dt))(t)
+    return jax.tree_util.tree_map(once, (exo, disturbance(seed, i, scen.noise, dtype)))
+
+
+def step_fn(params: Params, scen: Scenario, seed, cfg: SimConfig):
+    """The closed loop's RK4 step as a scan body: ((State, alive), i) -> ((State, alive), Record at
+    the step's start). Leaves of params / scen / seed per-run, batch axes last (see ``_rollout_seeded``);
+    a step that makes the state non-finite or larger than DIVERGED is undone and alive turns False."""
     dtype = cfg.jnp_dtype
     nom = nominal_of(params, scen)
     dt = jnp.asarray(cfg.dt, dtype)
-    k = cfg.log_every
-    stage_frac = jnp.array([0.0, 0.5, 1.0], dtype)
-    exo_at = jax.vmap(lambda tt: exogenous(params, scen, tt, 0.25 * cfg.dt))
-
-    def inputs(i):  # time-only signals of step i: Exo at its 3 stage instants, and its disturbance
-        return exo_at(i.astype(dtype) * dt + stage_frac * dt), disturbance(seed, i, scen.noise, dtype)
 
     def step(carry, i):
-        state, alive, (exo, d) = carry
+        state, alive = carry
+        exo, d = step_inputs(params, scen, seed, i, cfg)
         pick = lambda j: jax.tree_util.tree_map(lambda a: a[j], exo)
         kf = state.kf
         if kf is not None:  # discrete TSEKF at the step rate: update, hold sigma-hat over the step, predict
@@ -318,8 +325,17 @@ def _rollout_seeded(params: Params, scen: Scenario, seed, cfg: SimConfig):
             new = new._replace(kf=_kf_predict(kf, y, new.u_int, pick(0), nom, params, cfg, dt))
         keep = alive & run_ok(new, alive.ndim)
         new = jax.tree_util.tree_map(lambda a, b: jnp.where(keep, a, b), new, state)
-        return (new, keep, inputs(i + 1)), rec._replace(alive=alive)
+        return (new, keep), rec._replace(alive=alive)
 
+    return step
+
+
+def _rollout_seeded(params: Params, scen: Scenario, seed, cfg: SimConfig):
+    """The time loop on any trailing batch shape: leaves of params / scen / seed are per-run arrays
+    with the run axes LAST ((6,) -> (6, B), () -> (B,); seed (2, *batch)), so each kernel works on
+    contiguous (n, B) blocks. Returns (Record stacked over T first, final State), batch axes last."""
+    k = cfg.log_every
+    step = step_fn(params, scen, seed, cfg)
     if cfg.remat == "step":
         step = jax.checkpoint(step)
 
@@ -332,8 +348,8 @@ def _rollout_seeded(params: Params, scen: Scenario, seed, cfg: SimConfig):
 
     if cfg.remat == "block":
         block = jax.checkpoint(block)
-    init = (initial_state(params, scen, cfg), jnp.ones(jnp.shape(nom.m), bool), inputs(jnp.asarray(0)))
-    (final, _, _), recs = jax.lax.scan(block, init, jnp.arange(cfg.n_records))
+    init = (initial_state(params, scen, cfg), jnp.ones(jnp.shape(nominal_of(params, scen).m), bool))
+    (final, _), recs = jax.lax.scan(block, init, jnp.arange(cfg.n_records))
     return recs, final
 
 

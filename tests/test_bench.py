@@ -32,3 +32,4 @@ def test_summary_ratio_bound_table_and_plot(tmp_path):
 def test_bench_cli_refuses_bad_repeats(capsys):
     assert main(["bench", "--repeats", "0"]) == 2
     assert "--repeats" in capsys.readouterr().err
+
