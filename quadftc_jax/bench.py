@@ -219,7 +219,8 @@ def gradient(runs: int, horizon: float, remat: bool, dtype: str = "float32", max
     squared position error, w.r.t. all ANFTSMC gains (alpha, beta, k1, k2, q, p, delta, c, eps), for
     ``runs`` paper runs (each its own noise key) over ``horizon`` s, the runs split over the local
     devices (``DeviceRunner``: one shard's gradient per device, side by side). The loss accumulates in
-    the carry of ``sim.step_fn``; ``remat`` wraps the step in jax.checkpoint. (quadftc_jax.tune owns
+    the carry of ``sim.step_fn``; ``remat`` checkpoints the steps and blocks of up to 100 steps (two
+    levels: per-step checkpoints alone kept 0.62 GB of carries for 25 s). (quadftc_jax.tune owns
     the real loss.) Not run (run_s None) when XLA plans more than ``max_temp_bytes`` of temporaries."""
     import resource
 
@@ -234,6 +235,7 @@ def gradient(runs: int, horizon: float, remat: bool, dtype: str = "float32", max
 
     cfg = SimConfig(horizon=horizon, log_every=1, dtype=dtype)
     ndev = max(d for d in range(1, jax.local_device_count() + 1) if runs % d == 0)  # equal shards, no padding
+    K = max(k for k in range(1, 101) if cfg.n_steps % k == 0)  # steps per checkpointed block
     last = lambda t: jax.tree_util.tree_map(lambda a: jnp.moveaxis(a, 0, -1), t)
 
     def shard_grad(gains, params, scen, keys):  # batch-first shard of the runs
@@ -246,10 +248,14 @@ def gradient(runs: int, horizon: float, remat: bool, dtype: str = "float32", max
                 loop, rec = loop_step(loop, i)
                 return (loop, acc + cfg.dt * jnp.sum(rec.e_pos**2, axis=0)), None
 
-            step = jax.checkpoint(step) if remat else step
+            def block(carry, b):  # K steps
+                return jax.lax.scan(step, carry, b * K + jnp.arange(K))[0], None
+
+            if remat:  # two levels: only the block boundaries are kept, then one block's step carries
+                step, block = jax.checkpoint(step), jax.checkpoint(block)
             init = ((sim.initial_state(pl, sl, cfg), jnp.ones(keys.shape[0], bool)),
                     jnp.zeros(keys.shape[0], cfg.jnp_dtype))
-            (_, acc), _ = jax.lax.scan(step, init, jnp.arange(cfg.n_steps))
+            (_, acc), _ = jax.lax.scan(block, init, jnp.arange(cfg.n_steps // K))
             return jnp.sum(acc) / runs  # this shard's part of the mean over all runs
 
         val, grads = jax.value_and_grad(loss)(gains)
@@ -272,7 +278,7 @@ def gradient(runs: int, horizon: float, remat: bool, dtype: str = "float32", max
             val = float(vals.sum())
             finite = all(bool(np.all(np.isfinite(a))) for a in jax.tree_util.tree_leaves(grads))
         runner.close()
-    return {"runs": runs, "horizon_s": horizon, "steps": cfg.n_steps, "remat": remat, "dtype": dtype,
+    return {"runs": runs, "horizon_s": horizon, "steps": cfg.n_steps, "remat": remat, "block_steps": K, "dtype": dtype,
             "devices": ndev, "loss": "mean over runs of integral |e_pos|^2 dt (benchmark's own)", "loss_value": val,
             "grad_finite": finite, "compile_s": compile_s, "run_s": run_s,
             "xla_temp_bytes": temp, "peak_rss_after_compile_bytes": rss_compiled,

@@ -1,9 +1,11 @@
 """The cheap float32 trigonometry of numerics.py against numpy's float64 functions."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
-from quadftc_jax.numerics import asin, atan2, sincos
+from quadftc_jax.numerics import asin, atan2, once, sincos
+from quadftc_jax.sim import DIVERGED, State, run_ok
 
 
 def test_sincos_matches_numpy_over_a_wide_range():
@@ -32,3 +34,22 @@ def test_float64_keeps_the_exact_functions():
     x = jnp.asarray(np.linspace(-3, 3, 101))
     if x.dtype == jnp.float64:
         assert np.array_equal(np.asarray(sincos(x)[0]), np.asarray(jnp.sin(x)))
+
+
+def test_once_is_the_identity_with_gradient_one():
+    x = jnp.asarray(np.random.default_rng(0).normal(size=(3, 64)) * 10.0 ** np.arange(-30, 34)[:64], jnp.float32)
+    np.testing.assert_array_equal(np.asarray(jax.jit(once)(x)), np.asarray(x))  # bit-exact on finite values
+    np.testing.assert_array_equal(np.asarray(jax.grad(lambda v: jnp.sum(once(v)))(x)), 1.0)
+    assert np.isnan(float(once(jnp.float32(np.inf))))  # inf -> NaN: still caught as non-finite
+
+
+def test_run_ok_flags_nonfinite_and_diverged_runs_only():
+    B = 5
+    s = State(jnp.zeros((12, B)), jnp.zeros((4, B)), jnp.ones((9, B)), jnp.ones((12, 6, B)))
+    s = s._replace(obs=s.obs.at[3, 2, 1].set(jnp.nan), plant=s.plant.at[0, 2].set(2 * DIVERGED),
+                   adapt=s.adapt.at[4, 3].set(-jnp.inf))
+    s = s._replace(plant=s.plant.at[5, 4].set(0.9 * DIVERGED))  # large but below the bound: fine
+    np.testing.assert_array_equal(np.asarray(jax.jit(run_ok, static_argnums=1)(s, 1)),
+                                  [True, False, False, False, True])
+    one = jax.tree_util.tree_map(lambda a: a[..., 0], s)
+    assert bool(run_ok(one, 0)) and not bool(run_ok(one._replace(filt=one.filt.at[1].set(jnp.nan)), 0))
