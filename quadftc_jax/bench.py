@@ -181,6 +181,14 @@ def elementwise_rates(n: int = 1 << 16) -> dict:
     return out
 
 
+def _batch_last(tree):
+    """Batch-first leaves (B, ...) -> batch-last (..., B), the layout of ``sim.step_fn``."""
+    import jax
+    import jax.numpy as jnp
+
+    return jax.tree_util.tree_map(lambda a: jnp.moveaxis(a, 0, -1), tree)
+
+
 def step_cost(controller: str = "anftsmc", lanes: int = 128) -> dict:
     """XLA cost_analysis of one step of the batched loop (``sim.step_fn``: time signals, 4 derivative
     evaluations, divergence check) on ``lanes`` batch-last runs, per run: flops and transcendentals."""
@@ -191,9 +199,7 @@ def step_cost(controller: str = "anftsmc", lanes: int = 128) -> dict:
 
     p, s, keys = batch_inputs(lanes, "float32")
     cfg = sim.SimConfig(controller=controller, horizon=1e-3, log_every=1)
-    last = lambda t: jax.tree_util.tree_map(lambda a: jnp.moveaxis(a, 0, -1), t)
-    p, s = last(p), last(s)
-    seed = jnp.moveaxis(jax.vmap(sim.noise_seed)(keys), 0, -1)
+    p, s, seed = _batch_last((p, s, jax.vmap(sim.noise_seed)(keys)))
     one_step = lambda p, s, seed, carry, i: sim.step_fn(p, s, seed, cfg)(carry, i)[0]
     carry = jax.eval_shape(lambda: (sim.initial_state(p, s, cfg), jnp.ones(lanes, bool)))  # shapes only
     # inputs as arguments (closed-over constants get folded at compile time); LLVM at -O0: the HLO
@@ -236,12 +242,11 @@ def gradient(runs: int, horizon: float, remat: bool, dtype: str = "float32", max
     cfg = SimConfig(horizon=horizon, log_every=1, dtype=dtype)
     ndev = max(d for d in range(1, jax.local_device_count() + 1) if runs % d == 0)  # equal shards, no padding
     K = max(k for k in range(1, 101) if cfg.n_steps % k == 0)  # steps per checkpointed block
-    last = lambda t: jax.tree_util.tree_map(lambda a: jnp.moveaxis(a, 0, -1), t)
 
     def shard_grad(gains, params, scen, keys):  # batch-first shard of the runs
         def loss(gains):
-            pl, sl = last(replace(params, nftsm=gains)), last(scen)
-            loop_step = sim.step_fn(pl, sl, jnp.moveaxis(jax.vmap(sim.noise_seed)(keys), 0, -1), cfg)
+            pl, sl, seed = _batch_last((replace(params, nftsm=gains), scen, jax.vmap(sim.noise_seed)(keys)))
+            loop_step = sim.step_fn(pl, sl, seed, cfg)
 
             def step(carry, i):
                 loop, acc = carry
