@@ -35,7 +35,9 @@ def estimates(obs, X2, op: ObserverParams):
     sigma_hat = usum(phi[:, None] * W) + eps
     err = X2h - X2
     Pe = op.P * err
-    D_hat = -op.D_bar * Pe / (jnp.sqrt(usum(Pe * Pe)) + op.eps_D)
+    n2 = usum(Pe * Pe)
+    norm = jnp.where(n2 > 0, jnp.sqrt(jnp.where(n2 > 0, n2, 1.0)), 0.0)  # |P e|, with a finite gradient at e = 0
+    D_hat = -op.D_bar * Pe / (norm + op.eps_D)
     return sigma_hat, D_hat, phi, err
 
 

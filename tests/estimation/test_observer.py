@@ -80,3 +80,17 @@ def test_weight_projection_freezes_w_at_the_bound_only_when_it_grows():
     np.testing.assert_allclose(np.asarray(rhs(shrink)[1:6]), np.asarray(raw), rtol=1e-6)
     g = jax.grad(lambda o: jnp.sum(rhs(o) ** 2))(grow)  # the gate carries no gradient, and no NaN
     assert np.all(np.isfinite(np.asarray(g)))
+
+
+def test_disturbance_estimate_has_a_finite_gradient_where_the_error_is_zero():
+    """D-hat = -D-bar P e / (|P e| + eps_D) at e = X2-hat - X2 = 0 (every run's start): the norm's
+    gradient is taken as 0 there, so dD-hat/dX2 = D-bar P / eps_D, not NaN (the plain sqrt gives 0 * inf)."""
+    op = cast_floats(ObserverParams.paper(), jnp.float32)
+    X2 = jnp.full(6, 0.1)
+    obs = observer_init(X2, jnp.float32)
+    jac = jax.jacobian(lambda x: estimates(obs, x, op)[1])(X2)
+    np.testing.assert_allclose(np.asarray(jac), np.diag(np.asarray(op.D_bar * op.P / op.eps_D)), rtol=1e-6)
+    off = obs.at[0].add(0.01)  # away from 0 the value is unchanged: the usual formula
+    Pe = np.asarray(op.P) * 0.01
+    np.testing.assert_allclose(np.asarray(estimates(off, X2, op)[1]),
+                               -float(op.D_bar) * Pe / (np.linalg.norm(Pe) + float(op.eps_D)), rtol=1e-5)
