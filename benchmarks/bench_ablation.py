@@ -31,12 +31,14 @@ def measure(batch: int, steps: int, repeats: int) -> list[dict]:
     from quadftc_jax.sim import rollout_batch
 
     p, s, keys = batch_inputs(batch, "float32")
+    p = jax.tree_util.tree_map(lambda x: x[0], p)  # one gain set, shared by the runs (as in ``quadftc bench``)
     out = []
     for name, fields in VARIANTS.items():
         cfg = SimConfig(dtype="float32", horizon=steps * 1e-3, log_every=10, **fields)
-        runner = DeviceRunner(lambda a, b, k, c: rollout_batch(a, b, k, c)[1].plant, static=(cfg,))
-        runner.compile(p, s, keys)
-        stats = _time(lambda r=runner: r(p, s, keys), repeats)
+        runner = DeviceRunner(lambda b, k, a, c: rollout_batch(a, b, k, c, in_axes=(None, 0))[1].plant,
+                              static=(cfg,), shared=(p,))
+        runner.compile(s, keys)
+        stats = _time(lambda r=runner: r(s, keys), repeats)
         runner.close()
         rate = batch * steps / stats["run_s_median"]
         out.append({"variant": name, **fields, "dtype": "float32", "batch": batch, "steps_per_run": steps,

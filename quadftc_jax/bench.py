@@ -93,15 +93,16 @@ def bench_jax(controller: str, dtype: str, batch: int, quick: bool, repeats: int
     cfg = SimConfig(controller=controller, dtype=dtype, horizon=n * 1e-3, log_every=10)
     with jax.enable_x64(dtype == "float64"):
         p, s, keys = batch_inputs(batch, dtype)
+        p = jax.tree_util.tree_map(lambda x: x[0], p)  # one gain set for all runs, as in a campaign
         if batch == 1:  # one paper run: the per-run function, no batch axis
-            final_only = lambda a, b, k, c: rollout(*jax.tree_util.tree_map(lambda x: x[0], (a, b, k)), c)[1].plant[None]
+            final_only = lambda b, k, a, c: rollout(a, *jax.tree_util.tree_map(lambda x: x[0], (b, k)), c)[1].plant[None]
         else:
-            final_only = lambda a, b, k, c: rollout_batch(a, b, k, c)[1].plant
-        runner = DeviceRunner(final_only, static=(cfg,))
+            final_only = lambda b, k, a, c: rollout_batch(a, b, k, c, in_axes=(None, 0))[1].plant
+        runner = DeviceRunner(final_only, static=(cfg,), shared=(p,))
         t0 = time.perf_counter()
-        runner.compile(p, s, keys)
+        runner.compile(s, keys)
         compile_s = time.perf_counter() - t0
-        stats = _time(lambda: runner(p, s, keys), repeats)
+        stats = _time(lambda: runner(s, keys), repeats)
         runner.close()
     steps = batch * n
     return {"impl": "jax", "controller": controller, "dtype": dtype, "batch": batch, "devices": len(runner.devices),
@@ -199,9 +200,10 @@ def step_cost(controller: str = "anftsmc", lanes: int = 128) -> dict:
 
     p, s, keys = batch_inputs(lanes, "float32")
     cfg = sim.SimConfig(controller=controller, horizon=1e-3, log_every=1)
-    p, s, seed = _batch_last((p, s, jax.vmap(sim.noise_seed)(keys)))
+    p = jax.tree_util.tree_map(lambda a: a[0][..., None], p)  # shared by the runs, as in ``bench_jax``
+    s, seed = _batch_last((s, jax.vmap(sim.noise_seed)(keys)))
     one_step = lambda p, s, seed, carry, i: sim.step_fn(p, s, seed, cfg)(carry, i)[0]
-    carry = jax.eval_shape(lambda: (sim.initial_state(p, s, cfg), jnp.ones(lanes, bool)))  # shapes only
+    carry = jax.eval_shape(lambda: sim.initial_carry(p, s, seed, cfg))  # shapes only
     # inputs as arguments (closed-over constants get folded at compile time); LLVM at -O0: the HLO
     # passes, and so the counts, are the same, and the compile is faster (2.2 s against 3.7 s)
     ca = jax.jit(one_step).lower(p, s, seed, carry, jnp.int32(3)).compile(
@@ -258,7 +260,7 @@ def gradient(runs: int, horizon: float, remat: bool, dtype: str = "float32", max
 
             if remat:  # two levels: only the block boundaries are kept, then one block's step carries
                 step, block = jax.checkpoint(step), jax.checkpoint(block)
-            init = ((sim.initial_state(pl, sl, cfg), jnp.ones(keys.shape[0], bool)),
+            init = (sim.initial_carry(pl, sl, seed, cfg),
                     jnp.zeros(keys.shape[0], cfg.jnp_dtype))
             (_, acc), _ = jax.lax.scan(block, init, jnp.arange(cfg.n_steps // K))
             return jnp.sum(acc) / runs  # this shard's part of the mean over all runs

@@ -34,15 +34,20 @@ class DeviceRunner:
     """``fn(*args)`` with every array leaf of args batch-first (B, ...), split over ``devices``.
 
     ``fn`` is jitted once per device (on the first call with a given shard size; the compiles run in
-    the threads, side by side). The caller's ``jax.enable_x64`` setting is carried into the threads. Returns fn's output pytree with the shards concatenated on axis 0
-    (numpy arrays, padding dropped). ``static`` are extra arguments passed to fn unchanged.
+    the threads, side by side). The caller's ``jax.enable_x64`` setting is carried into the threads.
+    Returns fn's output pytree with the shards concatenated on axis 0 (numpy arrays, padding dropped).
+    fn is called as ``fn(*shards, *shared, *static)``: ``shared`` are pytrees of arrays that every
+    device gets whole (put on each device once; runtime arguments, so one compile for any values),
+    ``static`` extra arguments passed unchanged (closed over: compile-time constants).
     """
 
-    def __init__(self, fn, devices=None, static=()):
+    def __init__(self, fn, devices=None, static=(), shared=()):
         self.devices = list(jax.local_devices() if devices is None else devices)
         self.static = tuple(static)
+        self.shared = tuple(shared)
         self._fn = fn
         self._compiled = {}
+        self._shared_on = {}
         self._pool = ThreadPoolExecutor(max_workers=len(self.devices))
 
     def _executable(self, i, args):
@@ -50,8 +55,13 @@ class DeviceRunner:
                tuple((a.shape, str(a.dtype)) for a in jax.tree_util.tree_leaves(args)))
         if key not in self._compiled:
             jitted = jax.jit(lambda *a: self._fn(*a, *self.static))
-            self._compiled[key] = jitted.lower(*args).compile()
+            self._compiled[key] = jitted.lower(*args, *self._shared(i)).compile()
         return self._compiled[key]
+
+    def _shared(self, i):
+        if i not in self._shared_on:  # each device index is used by one thread only
+            self._shared_on[i] = jax.device_put(self.shared, self.devices[i])
+        return self._shared_on[i]
 
     def compile(self, *args, batch: int | None = None, side_by_side: bool = True):
         """Compile for every device (in the threads, side by side, or one after another: less peak
@@ -69,7 +79,7 @@ class DeviceRunner:
     def _run_one(self, i, args, x64):
         with jax.enable_x64(x64):
             args = jax.device_put(args, self.devices[i])
-            out = self._executable(i, args)(*args)
+            out = self._executable(i, args)(*args, *self._shared(i))
             return jax.block_until_ready(out)
 
     def _shards(self, args, batch):

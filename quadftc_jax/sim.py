@@ -330,26 +330,41 @@ def step_fn(params: Params, scen: Scenario, seed, cfg: SimConfig):
     return step
 
 
+def _to_batch(seed):
+    """Broadcast of a batch-last array to the seed's run axes ((..., 1) -> (..., *batch))."""
+    batch = jnp.shape(seed)[1:]
+    return lambda a: jnp.broadcast_to(a, jnp.shape(a)[:jnp.ndim(a) - len(batch)] + batch)
+
+
+def initial_carry(params: Params, scen: Scenario, seed, cfg: SimConfig):
+    """The carry of ``step_fn`` at t = 0: (initial State, alive = True), every leaf with the seed's
+    run axes (a State leaf that depends only on shared params, e.g. ASMC's k-hat(0), is broadcast)."""
+    full = _to_batch(seed)
+    return jax.tree_util.tree_map(full, initial_state(params, scen, cfg)), jnp.ones(jnp.shape(seed)[1:], bool)
+
+
 def _rollout_seeded(params: Params, scen: Scenario, seed, cfg: SimConfig):
     """The time loop on any trailing batch shape: leaves of params / scen / seed are per-run arrays
     with the run axes LAST ((6,) -> (6, B), () -> (B,); seed (2, *batch)), so each kernel works on
-    contiguous (n, B) blocks. Returns (Record stacked over T first, final State), batch axes last."""
+    contiguous (n, B) blocks; a leaf shared by all runs may have run axes of size 1 ((6,) -> (6, 1)):
+    the batch shape is the seed's. Returns (Record stacked over T first, final State), batch axes last."""
     k = cfg.log_every
     step = step_fn(params, scen, seed, cfg)
     if cfg.remat == "step":
         step = jax.checkpoint(step)
+    full = _to_batch(seed)
 
     def block(carry, b):
         i0 = b * k
         carry, rec = step(carry, i0)
+        rec = jax.tree_util.tree_map(full, rec)  # fields from shared params alone (e.g. mu) have lane axis 1
         if k > 1:
             carry, _ = jax.lax.scan(lambda c, j: (step(c, i0 + j)[0], None), carry, jnp.arange(1, k))
         return carry, rec
 
     if cfg.remat == "block":
         block = jax.checkpoint(block)
-    init = (initial_state(params, scen, cfg), jnp.ones(jnp.shape(nominal_of(params, scen).m), bool))
-    (final, _), recs = jax.lax.scan(block, init, jnp.arange(cfg.n_records))
+    (final, _), recs = jax.lax.scan(block, initial_carry(params, scen, seed, cfg), jnp.arange(cfg.n_records))
     return recs, final
 
 
@@ -369,20 +384,26 @@ def default_lanes() -> int:
     return 128 if jax.default_backend() == "cpu" else 0
 
 
-def rollout_batch(params: Params, scen: Scenario, keys, cfg: SimConfig, lanes: int | None = None):
-    """B runs at once: the same numbers as ``jax.vmap(rollout, in_axes=(0, 0, 0, None))``.
+def rollout_batch(params: Params, scen: Scenario, keys, cfg: SimConfig, lanes: int | None = None,
+                  in_axes=(0, 0)):
+    """B runs at once: the same numbers as ``jax.vmap(rollout, in_axes=(*in_axes, 0, None))``.
 
-    Every leaf of params and scen has a leading batch axis B (broadcast shared values first, e.g.
-    ``jnp.broadcast_to(x, (B,) + x.shape)``); keys (B,). Returns (recs, final) batch-first like the
-    vmap: Record leaves (B, T, ...), State leaves (B, ...).
+    ``in_axes`` = (params axes, scen axes), each 0 or None, or a pytree prefix of params / scen with
+    0 or None at its leaves, as in ``jax.vmap``: a leaf under 0 has a leading batch axis B (one value
+    per run); a leaf under None is shared by all runs (no batch axis; it is then read once per kernel
+    instead of once per run: shared params ran 742k against 677k steps/s on one core, batch 1024).
+    keys (B,). Returns (recs, final) batch-first like the vmap: Record leaves (B, T, ...), State
+    leaves (B, ...).
 
-    Internally the batch axis is moved last (state (12, lanes), observer (12, 6, lanes)) so that
-    each kernel is a contiguous loop over runs, and the batch is cut into groups of ``lanes`` runs
-    (static; default ``default_lanes()``; 0 = all B together) integrated one group after another
-    (``lax.map``; B is padded up to a multiple of lanes with copies of run 0, dropped at the end).
+    Internally the batch axis is moved last (state (12, lanes), observer (12, 6, lanes); shared
+    leaves (..., 1)) so that each kernel is a contiguous loop over runs, and the batch is cut into
+    groups of ``lanes`` runs (static; default ``default_lanes()``; 0 = all B together) integrated
+    one group after another (``lax.map``; B is padded up to a multiple of lanes with copies of run 0,
+    dropped at the end).
     """
+    ax_p, ax_s = in_axes
     if runs_estimator(cfg, "tsekf"):  # the TSEKF's matrix algebra is per run: plain vmap
-        return jax.vmap(rollout, in_axes=(0, 0, 0, None))(params, scen, keys, cfg)
+        return jax.vmap(rollout, in_axes=(ax_p, ax_s, 0, None))(params, scen, keys, cfg)
     B = keys.shape[0]
     lanes = default_lanes() if lanes is None else lanes
     lanes = B if lanes <= 0 or lanes >= B else lanes
@@ -396,12 +417,23 @@ def rollout_batch(params: Params, scen: Scenario, keys, cfg: SimConfig, lanes: i
             a = jnp.concatenate([a, jnp.broadcast_to(a[:1], (pad,) + a.shape[1:])])
         return jnp.moveaxis(a.reshape((groups, lanes) + a.shape[1:]), 1, -1)
 
+    def shared(a):  # (...) -> (groups, ..., 1)
+        a = jnp.asarray(a)
+        return jnp.broadcast_to(a[..., None], (groups,) + a.shape + (1,))
+
     def ungrouped(a):  # (groups, ..., lanes) -> (B, ...)
         a = jnp.moveaxis(a, -1, 1)
         return a.reshape((groups * lanes,) + a.shape[2:])[:B]
 
+    def place(axes, tree):
+        def one(ax, sub):
+            if ax not in (0, None):
+                raise ValueError(f"rollout_batch: in_axes entries must be 0 or None, got {ax!r}")
+            return jax.tree_util.tree_map(grouped if ax == 0 else shared, sub)
+        return jax.tree_util.tree_map(one, axes, tree, is_leaf=lambda x: x is None)
+
     run = lambda args: _rollout_seeded(*args, cfg)
-    tree = jax.tree_util.tree_map(grouped, (params, scen, seeds))
+    tree = (place(ax_p, params), place(ax_s, scen), grouped(seeds))
     out = jax.lax.map(run, tree) if groups > 1 else jax.tree_util.tree_map(
         lambda a: a[None], run(jax.tree_util.tree_map(lambda a: a[0], tree)))
     return jax.tree_util.tree_map(ungrouped, out)

@@ -15,3 +15,4 @@ def test_readme_api_example_runs():
     assert ns["rec"].t.shape == (100,) and ns["recs"].t.shape == (100,)
     np.testing.assert_allclose(ns["xdot"], 0.0, atol=1e-6)  # hover at m g
     np.testing.assert_allclose(ns["recs"].pos, ns["rec"].pos, atol=1e-6)
+    assert ns["recsB"].pos.shape == (ns["B"], 100, 3) and bool(np.all(ns["recsB"].alive))  # the batched call

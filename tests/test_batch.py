@@ -39,3 +39,33 @@ def test_rollout_batch_equals_vmap_of_rollout(controller="anftsmc"):
         assert w.shape == g.shape, name
         w, g = np.asarray(w, np.float64), np.asarray(g, np.float64)
         np.testing.assert_allclose(g, w, rtol=1e-4, atol=1e-4 * max(np.abs(w).max(), 1e-3), err_msg=name)
+
+
+def test_shared_leaves_give_the_numbers_of_broadcast_ones():
+    """in_axes None (params and scenario shared, only the noise keys differ) equals broadcasting them to
+    every run, to float32 rounding (XLA may fold a shared value differently; the high-gain loop
+    amplifies the 1-ulp differences to 1e-4 of a field's scale, as in the test above). 5 runs in groups
+    of 2 lanes. (tests/campaign/test_execute.py checks shared params beside a batched scenario.)"""
+    B = 5
+    cfg = SimConfig(horizon=0.05, log_every=5)
+    keys = jax.random.split(jax.random.key(3), B)
+    p1 = cast_floats(Params.paper(), jnp.float32)
+    s1 = cast_floats(scenarios.paper(), jnp.float32)
+    every = lambda t: jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (B,) + jnp.shape(a)), t)
+    run = jax.jit(rollout_batch, static_argnums=(3, 4, 5))
+    want = run(every(p1), every(s1), keys, cfg, 2, (0, 0))
+    got = run(p1, s1, keys, cfg, 2, (None, None))
+    for (path, w), g in zip(jax.tree_util.tree_leaves_with_path(want), jax.tree_util.tree_leaves(got)):
+        assert w.shape == g.shape, path
+        w, g = np.asarray(w, np.float64), np.asarray(g, np.float64)
+        np.testing.assert_allclose(g, w, rtol=1e-4, atol=1e-4 * max(np.abs(w).max(), 1e-3), err_msg=str(path))
+
+
+def test_rollout_batch_refuses_an_axis_other_than_0_or_none():
+    keys = jax.random.split(jax.random.key(0), 2)
+    try:
+        rollout_batch(Params.paper(), scenarios.paper(), keys, SimConfig(horizon=0.01), in_axes=(1, None))
+    except ValueError as err:
+        assert "in_axes" in str(err)
+    else:
+        raise AssertionError("no error")

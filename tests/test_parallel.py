@@ -33,3 +33,16 @@ def test_device_runner_keeps_float64_in_its_threads():
         out = runner(jnp.ones(3, jnp.float64))
         runner.close()
     assert out.dtype == np.float64
+
+
+def test_device_runner_passes_shared_arrays_whole_to_every_device():
+    """``shared`` arrays reach fn unsplit on every device, after the shards."""
+    B = 5
+    x = jnp.arange(B * 3, dtype=jnp.float32).reshape(B, 3)
+    keys = jax.random.split(jax.random.key(2), B)
+    want = jax.jit(_per_run)(x, keys, jnp.float32(3.0))
+    runner = DeviceRunner(_per_run, devices=jax.local_devices()[:1] * 2, shared=(jnp.float32(3.0),))
+    got = runner(x, keys)
+    runner.close()
+    for k in want:
+        np.testing.assert_array_equal(np.asarray(want[k]), got[k])

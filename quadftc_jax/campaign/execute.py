@@ -22,20 +22,23 @@ import numpy as np
 
 from .. import metrics
 from ..params import Params
-from ..pytree import cast_floats
+from ..pytree import cast_floats, replace
 from ..sim import rollout_batch
 from .sampling import build, run_keys, sample
 from .spec import CampaignSpec, from_dict
 
 
 @functools.cache
-def _chunk_fn(cfg):
+def _chunk_fn(cfg, varied: frozenset):
+    """The jitted chunk: params groups named in ``varied`` (e.g. "nftsm") have a batch axis, the others
+    are shared by the runs (read once per kernel instead of once per run)."""
     has_est = cfg.controller == "anftsmc" and cfg.estimator != "none"
+    axes = Params(**{f.name: 0 if f.name in varied else None for f in dataclasses.fields(Params)})
 
     def chunk(p, s, k):
-        recs, _ = rollout_batch(p, s, k, cfg)
+        recs, _ = rollout_batch(p, s, k, cfg, in_axes=(axes, 0))
         m = lambda r, s1, ppf: metrics.compute(r, s1, ppf, cfg.horizon, has_est, cfg.monitor != "none")
-        return jax.vmap(m)(recs, s, p.ppf)
+        return jax.vmap(m, in_axes=(0, 0, axes.ppf))(recs, s, p.ppf)
 
     return jax.jit(chunk)
 
@@ -50,12 +53,16 @@ def run_chunk(spec: CampaignSpec, params: Params, controller: str, idx: np.ndarr
     """Metrics of runs ``idx`` under ``controller`` as {field: (len(idx), ...) numpy}."""
     cfg = dataclasses.replace(spec.sim, controller=controller)
     pad = np.concatenate([idx, np.full(chunk - len(idx), idx[-1])])
-    scen, p = build(spec, sample(spec, pad), params)
+    table = sample(spec, pad)
+    scen, p = build(spec, table, params, len(pad))
+    varied = frozenset(name.split(".")[1] for name in table if name.startswith("gains."))
+    p = replace(p, **{f.name: jax.tree_util.tree_map(lambda a: a[0], getattr(p, f.name))
+                      for f in dataclasses.fields(p) if f.name not in varied})  # one copy of what all runs share
     with jax.enable_x64(cfg.dtype == "float64"):
         args = (cast_floats(p, cfg.jnp_dtype), cast_floats(scen, cfg.jnp_dtype), run_keys(spec, pad))
         if device is not None:
             args = jax.device_put(args, device)
-        out = _chunk_fn(cfg)(*args)
+        out = _chunk_fn(cfg, varied)(*args)
         return {k: np.asarray(v)[: len(idx)] for k, v in out._asdict().items()}
 
 

@@ -77,7 +77,7 @@ def check_all(spec: CampaignSpec, params: Params) -> None:
     """Sample and check every run before anything is simulated (ConfigError names the first bad run)."""
     for a in range(0, spec.runs, CHECK_BLOCK):
         idx = np.arange(a, min(a + CHECK_BLOCK, spec.runs))
-        scen, p = build(spec, sample(spec, idx), params)
+        scen, p = build(spec, sample(spec, idx), params, len(idx))
         check(spec, scen, p, idx)
 
 
@@ -93,7 +93,7 @@ def save_trajectories(out: str, spec: CampaignSpec, params: Params, cols: dict, 
         idx = np.unique(np.concatenate([worst, rand]))
         pad = np.concatenate([idx, idx[-1:]])  # batch >= 2, like every campaign chunk
         cfg = dataclasses.replace(spec.sim, controller=c)
-        scen, p = build(spec, sample(spec, pad), params)
+        scen, p = build(spec, sample(spec, pad), params, len(pad))
         with jax.enable_x64(cfg.dtype == "float64"):
             recs = jax.jit(lambda p, s, key, cfg=cfg: rollout_batch(p, s, key, cfg)[0])(
                 cast_floats(p, cfg.jnp_dtype), cast_floats(scen, cfg.jnp_dtype), run_keys(spec, pad))

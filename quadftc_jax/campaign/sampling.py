@@ -94,9 +94,10 @@ def _broadcast(tree, n: int):
     return jax.tree_util.tree_map(lambda x: np.broadcast_to(np.asarray(x), (n, *np.shape(x))).copy(), tree)
 
 
-def build(spec: CampaignSpec, table: dict, params: Params) -> tuple[Scenario, Params]:
-    """Batched (leading axis B) numpy Scenario and Params of the sampled runs."""
-    n = len(next(iter(table.values()))) if table else 1
+def build(spec: CampaignSpec, table: dict, params: Params, n: int | None = None) -> tuple[Scenario, Params]:
+    """Batched (leading axis B = n) numpy Scenario and Params of the sampled runs; n defaults to the
+    length of the table's columns (give it when the campaign varies nothing: the table is empty)."""
+    n = n if n is not None else len(next(iter(table.values())))
     scen = _broadcast(get(spec.scenario), n)
     names = ("kind", "t0", "severity", "amp", "omega", "phase", "duration")
     virt = {k: np.array(getattr(scen.fault, k)) for k in names}
