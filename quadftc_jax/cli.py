@@ -110,6 +110,13 @@ def _use_host_devices(n: int | None) -> None:
         jax.config.update("jax_num_cpu_devices", n or os.cpu_count() or 1)
 
 
+def stat(pct: dict, key: str, spec: str) -> str:
+    """Entry ``key`` of a ``results.percentiles`` dict formatted with ``spec`` (align, width, precision,
+    e.g. ">6.3f"), or "-" in the same place where no run had a finite value (an RMS over a window the
+    horizon does not reach): never "nan" in the table."""
+    return format(pct[key], spec) if key in pct else format("-", spec[0] + spec[1:].split(".")[0])
+
+
 def cmd_campaign(args) -> int:
     from . import campaign
     from .campaign.plots import draw
@@ -135,8 +142,8 @@ def cmd_campaign(args) -> int:
         cr = r["crash_reasons"]
         print(f"{c:10s} {r['runs']:7d} {r['success_rate']:8.3f} {f'[{lo:.3f}, {hi:.3f}]':>15s} "
               f"{r['survival_rate']:9.3f} "
-              f"{m['ppf_ratio_max'].get('p50', float('nan')):6.3f}/{m['ppf_ratio_max'].get('max', float('nan')):<6.3f} "
-              f"{m['rms_pos_norm'].get('p50', float('nan')):16.4f}  {cr['nonfinite']}/{cr['tilt']}/{cr['ppf']}")
+              f"{stat(m['ppf_ratio_max'], 'p50', '>6.3f')}/{stat(m['ppf_ratio_max'], 'max', '<6.3f')} "
+              f"{stat(m['rms_pos_norm'], 'p50', '>16.4f')}  {cr['nonfinite']}/{cr['tilt']}/{cr['ppf']}")
     if "paired" in s:
         print("paired outcomes:", ", ".join(f"{k}={v}" for k, v in s["paired"].items()))
     paths = draw(out)

@@ -91,3 +91,15 @@ def test_gains_file_overrides_and_is_validated(tmp_path):
     with pytest.raises(ValueError, match="beta"):
         load_gains(str(bad), Params.paper())
     assert main(["simulate", "--gains", str(bad), "--horizon", "0.1", "--out", str(tmp_path / "o")]) == 2
+
+
+def test_campaign_table_shows_a_dash_where_no_run_has_a_value():
+    """A statistic with no finite value (results.percentiles gives {"n": 0}) prints "-" in its column,
+    not "nan"; real values keep their format and width."""
+    from quadftc_jax.campaign.results import percentiles
+    from quadftc_jax.cli import stat
+
+    empty, some = percentiles(np.full(4, np.nan)), percentiles(np.array([0.5, np.nan, 1.5]))
+    assert stat(empty, "p50", ">16.4f") == " " * 15 + "-"
+    assert stat(empty, "max", "<6.3f") == "-" + " " * 5
+    assert stat(some, "p50", ">16.4f") == f"{1.0:>16.4f}" and stat(some, "max", "<6.3f") == "1.500 "
