@@ -36,8 +36,9 @@ class DeviceRunner:
     ``fn`` is jitted once per device (on the first call with a given shard size; the compiles run in
     the threads, side by side). The caller's ``jax.enable_x64`` setting is carried into the threads.
     Returns fn's output pytree with the shards concatenated on axis 0 (numpy arrays, padding dropped).
-    fn is called as ``fn(*shards, *shared, *static)``: ``shared`` are pytrees of arrays that every
-    device gets whole (put on each device once; runtime arguments, so one compile for any values),
+    fn is called as ``fn(*shards, *shared, *static)``: ``shared`` are pytrees of arrays, fixed for
+    this runner, that every device gets whole (put on each device at its first use, with the x64
+    setting of that call; runtime arguments of the compiled function, not constants folded into it),
     ``static`` extra arguments passed unchanged (closed over: compile-time constants).
     """
 

@@ -338,8 +338,10 @@ def _to_batch(seed):
 
 def initial_carry(params: Params, scen: Scenario, seed, cfg: SimConfig):
     """The carry of ``step_fn`` at t = 0: (initial State, alive = True), every leaf with the seed's
-    run axes (a State leaf that depends only on shared params, e.g. ASMC's k-hat(0), is broadcast)."""
+    run axes. Shared leaves (run axes of size 1) are broadcast first: ``initial_state`` concatenates
+    p0, v0 and the t = 0 terms, which must agree in shape (t = 0 only; the loop keeps them shared)."""
     full = _to_batch(seed)
+    params, scen = jax.tree_util.tree_map(full, (params, scen))
     return jax.tree_util.tree_map(full, initial_state(params, scen, cfg)), jnp.ones(jnp.shape(seed)[1:], bool)
 
 
@@ -402,6 +404,9 @@ def rollout_batch(params: Params, scen: Scenario, keys, cfg: SimConfig, lanes: i
     dropped at the end).
     """
     ax_p, ax_s = in_axes
+    for ax in jax.tree_util.tree_leaves(in_axes, is_leaf=lambda x: x is None):
+        if ax is not None and (type(ax) is not int or ax != 0):
+            raise ValueError(f"rollout_batch: in_axes entries must be 0 or None, got {ax!r}")
     if runs_estimator(cfg, "tsekf"):  # the TSEKF's matrix algebra is per run: plain vmap
         return jax.vmap(rollout, in_axes=(ax_p, ax_s, 0, None))(params, scen, keys, cfg)
     B = keys.shape[0]
@@ -426,10 +431,7 @@ def rollout_batch(params: Params, scen: Scenario, keys, cfg: SimConfig, lanes: i
         return a.reshape((groups * lanes,) + a.shape[2:])[:B]
 
     def place(axes, tree):
-        def one(ax, sub):
-            if ax not in (0, None):
-                raise ValueError(f"rollout_batch: in_axes entries must be 0 or None, got {ax!r}")
-            return jax.tree_util.tree_map(grouped if ax == 0 else shared, sub)
+        one = lambda ax, sub: jax.tree_util.tree_map(grouped if ax == 0 else shared, sub)
         return jax.tree_util.tree_map(one, axes, tree, is_leaf=lambda x: x is None)
 
     run = lambda args: _rollout_seeded(*args, cfg)

@@ -3,6 +3,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from quadftc_jax import Params, SimConfig, faults, payload, scenarios
 from quadftc_jax.pytree import cast_floats, replace
@@ -44,8 +45,9 @@ def test_rollout_batch_equals_vmap_of_rollout(controller="anftsmc"):
 def test_shared_leaves_give_the_numbers_of_broadcast_ones():
     """in_axes None (params and scenario shared, only the noise keys differ) equals broadcasting them to
     every run, to float32 rounding (XLA may fold a shared value differently; the high-gain loop
-    amplifies the 1-ulp differences to 1e-4 of a field's scale, as in the test above). 5 runs in groups
-    of 2 lanes. (tests/campaign/test_execute.py checks shared params beside a batched scenario.)"""
+    amplifies the 1-ulp differences: up to 1.5e-4 of a field's scale, in d-hat, over 0.05 s; checked
+    to 1e-3). 5 runs in groups of 2 lanes. (tests/campaign/test_execute.py checks shared params beside
+    a batched scenario.)"""
     B = 5
     cfg = SimConfig(horizon=0.05, log_every=5)
     keys = jax.random.split(jax.random.key(3), B)
@@ -54,18 +56,21 @@ def test_shared_leaves_give_the_numbers_of_broadcast_ones():
     every = lambda t: jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (B,) + jnp.shape(a)), t)
     run = jax.jit(rollout_batch, static_argnums=(3, 4, 5))
     want = run(every(p1), every(s1), keys, cfg, 2, (0, 0))
-    got = run(p1, s1, keys, cfg, 2, (None, None))
-    for (path, w), g in zip(jax.tree_util.tree_leaves_with_path(want), jax.tree_util.tree_leaves(got)):
-        assert w.shape == g.shape, path
-        w, g = np.asarray(w, np.float64), np.asarray(g, np.float64)
-        np.testing.assert_allclose(g, w, rtol=1e-4, atol=1e-4 * max(np.abs(w).max(), 1e-3), err_msg=str(path))
+    # all shared; a gain sweep over one scenario; a prefix: only the scenario's p0 per run
+    s_axes = jax.tree_util.tree_map(lambda _: None, s1, is_leaf=lambda x: not hasattr(x, "__dataclass_fields__"))
+    cases = (((p1, s1), (None, None)), ((every(p1), s1), (0, None)),
+             ((p1, replace(s1, p0=every(s1.p0))), (None, replace(s_axes, p0=0))))
+    for (p, s), axes in cases:
+        got = jax.jit(lambda p, s, axes=axes: rollout_batch(p, s, keys, cfg, 2, axes))(p, s)
+        for (path, w), g in zip(jax.tree_util.tree_leaves_with_path(want), jax.tree_util.tree_leaves(got)):
+            assert w.shape == g.shape, (axes, path)
+            w, g = np.asarray(w, np.float64), np.asarray(g, np.float64)
+            np.testing.assert_allclose(g, w, rtol=1e-4, atol=1e-3 * max(np.abs(w).max(), 1e-3),
+                                       err_msg=str((axes, path)))
 
 
 def test_rollout_batch_refuses_an_axis_other_than_0_or_none():
     keys = jax.random.split(jax.random.key(0), 2)
-    try:
-        rollout_batch(Params.paper(), scenarios.paper(), keys, SimConfig(horizon=0.01), in_axes=(1, None))
-    except ValueError as err:
-        assert "in_axes" in str(err)
-    else:
-        raise AssertionError("no error")
+    for bad in ((1, None), (None, True), (None, -1)):
+        with pytest.raises(ValueError, match="in_axes"):
+            rollout_batch(Params.paper(), scenarios.paper(), keys, SimConfig(horizon=0.01), in_axes=bad)

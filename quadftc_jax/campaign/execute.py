@@ -28,12 +28,29 @@ from .sampling import build, run_keys, sample
 from .spec import CampaignSpec, from_dict
 
 
+def param_axes(varied: frozenset) -> Params:
+    """``rollout_batch`` in_axes prefix for Params: 0 for the groups in ``varied``, None (shared)."""
+    return Params(**{f.name: 0 if f.name in varied else None for f in dataclasses.fields(Params)})
+
+
+def inputs(spec: CampaignSpec, params: Params, idx: np.ndarray) -> tuple:
+    """(scenario batch-first, params, varied) of runs ``idx``: params has a batch axis only in the
+    groups the campaign varies (``varied``, e.g. {"nftsm"}); the others are one copy shared by the runs
+    (read once per kernel instead of once per run). Every re-simulation of a run must use this layout
+    to reproduce its numbers bit for bit."""
+    table = sample(spec, idx)
+    scen, p = build(spec, table, params, len(idx))
+    varied = frozenset(name.split(".")[1] for name in table if name.startswith("gains."))
+    p = replace(p, **{f.name: jax.tree_util.tree_map(lambda a: a[0], getattr(p, f.name))
+                      for f in dataclasses.fields(p) if f.name not in varied})
+    return scen, p, varied
+
+
 @functools.cache
 def _chunk_fn(cfg, varied: frozenset):
-    """The jitted chunk: params groups named in ``varied`` (e.g. "nftsm") have a batch axis, the others
-    are shared by the runs (read once per kernel instead of once per run)."""
+    """The jitted chunk of ``inputs``' layout."""
     has_est = cfg.controller == "anftsmc" and cfg.estimator != "none"
-    axes = Params(**{f.name: 0 if f.name in varied else None for f in dataclasses.fields(Params)})
+    axes = param_axes(varied)
 
     def chunk(p, s, k):
         recs, _ = rollout_batch(p, s, k, cfg, in_axes=(axes, 0))
@@ -53,11 +70,7 @@ def run_chunk(spec: CampaignSpec, params: Params, controller: str, idx: np.ndarr
     """Metrics of runs ``idx`` under ``controller`` as {field: (len(idx), ...) numpy}."""
     cfg = dataclasses.replace(spec.sim, controller=controller)
     pad = np.concatenate([idx, np.full(chunk - len(idx), idx[-1])])
-    table = sample(spec, pad)
-    scen, p = build(spec, table, params, len(pad))
-    varied = frozenset(name.split(".")[1] for name in table if name.startswith("gains."))
-    p = replace(p, **{f.name: jax.tree_util.tree_map(lambda a: a[0], getattr(p, f.name))
-                      for f in dataclasses.fields(p) if f.name not in varied})  # one copy of what all runs share
+    scen, p, varied = inputs(spec, params, pad)
     with jax.enable_x64(cfg.dtype == "float64"):
         args = (cast_floats(p, cfg.jnp_dtype), cast_floats(scen, cfg.jnp_dtype), run_keys(spec, pad))
         if device is not None:

@@ -93,15 +93,16 @@ def save_trajectories(out: str, spec: CampaignSpec, params: Params, cols: dict, 
         idx = np.unique(np.concatenate([worst, rand]))
         pad = np.concatenate([idx, idx[-1:]])  # batch >= 2, like every campaign chunk
         cfg = dataclasses.replace(spec.sim, controller=c)
-        scen, p = build(spec, sample(spec, pad), params, len(pad))
+        scen, p, varied = execute.inputs(spec, params, pad)  # the campaign's layout: the same numbers as its chunks
+        axes = execute.param_axes(varied)
         with jax.enable_x64(cfg.dtype == "float64"):
-            recs = jax.jit(lambda p, s, key, cfg=cfg: rollout_batch(p, s, key, cfg)[0])(
+            recs = jax.jit(lambda p, s, key, cfg=cfg, axes=axes: rollout_batch(p, s, key, cfg, in_axes=(axes, 0))[0])(
                 cast_floats(p, cfg.jnp_dtype), cast_floats(scen, cfg.jnp_dtype), run_keys(spec, pad))
         for j, i in enumerate(idx):
             fields = {f: np.asarray(getattr(recs, f))[j] for f in recs._fields}
-            kappa = np.asarray(p.ppf.kappa_u[j])
-            np.savez_compressed(os.path.join(d, f"{c}_run{i}.npz"), kappa_u=kappa,
-                                kappa_l=np.asarray(p.ppf.kappa_l[j]), worst=i in worst, **fields)
+            ppf = jax.tree_util.tree_map(lambda a, j=j: a[j], p.ppf) if "ppf" in varied else p.ppf
+            np.savez_compressed(os.path.join(d, f"{c}_run{i}.npz"), kappa_u=np.asarray(ppf.kappa_u),
+                                kappa_l=np.asarray(ppf.kappa_l), worst=i in worst, **fields)
 
 
 def run(spec: CampaignSpec, out: str, *, config_path: str | None = None, gains_path: str | None = None,

@@ -97,6 +97,8 @@ def _broadcast(tree, n: int):
 def build(spec: CampaignSpec, table: dict, params: Params, n: int | None = None) -> tuple[Scenario, Params]:
     """Batched (leading axis B = n) numpy Scenario and Params of the sampled runs; n defaults to the
     length of the table's columns (give it when the campaign varies nothing: the table is empty)."""
+    if n is None and not table:
+        raise ValueError("build: the table is empty (the campaign varies nothing): pass n, the number of runs")
     n = n if n is not None else len(next(iter(table.values())))
     scen = _broadcast(get(spec.scenario), n)
     names = ("kind", "t0", "severity", "amp", "omega", "phase", "duration")
