@@ -25,25 +25,13 @@ def measure(batch: int, steps: int, repeats: int) -> list[dict]:
     import jax
 
     jax.config.update("jax_num_cpu_devices", os.cpu_count() or 1)  # before the first computation
-    from quadftc_jax.bench import _time, batch_inputs, meta
-    from quadftc_jax.parallel import DeviceRunner
-    from quadftc_jax.params import SimConfig
-    from quadftc_jax.sim import rollout_batch
+    from quadftc_jax.bench import bench_jax, meta
 
-    p, s, keys = batch_inputs(batch, "float32")
-    p = jax.tree_util.tree_map(lambda x: x[0], p)  # one gain set, shared by the runs (as in ``quadftc bench``)
     out = []
     for name, fields in VARIANTS.items():
-        cfg = SimConfig(dtype="float32", horizon=steps * 1e-3, log_every=10, **fields)
-        runner = DeviceRunner(lambda b, k, a, c: rollout_batch(a, b, k, c, in_axes=(None, 0))[1].plant,
-                              static=(cfg,), shared=(p,))
-        runner.compile(s, keys)
-        stats = _time(lambda r=runner: r(s, keys), repeats)
-        runner.close()
-        rate = batch * steps / stats["run_s_median"]
-        out.append({"variant": name, **fields, "dtype": "float32", "batch": batch, "steps_per_run": steps,
-                    "devices": len(runner.devices), **stats, "steps_per_s": rate, **meta()})
-        print(f"{name:22s} {rate / 1e6:6.2f} M steps/s on {len(runner.devices)} devices", flush=True)
+        r = bench_jax(dtype="float32", batch=batch, quick=False, repeats=repeats, steps=steps, **fields)
+        out.append({"variant": name, **fields, **r, **meta()})
+        print(f"{name:22s} {r['steps_per_s'] / 1e6:6.2f} M steps/s on {r['devices']} devices", flush=True)
     return out
 
 

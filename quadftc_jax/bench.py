@@ -81,16 +81,18 @@ def batch_inputs(batch: int, dtype: str):
     return p, s, jax.random.split(jax.random.key(0), batch)
 
 
-def bench_jax(controller: str, dtype: str, batch: int, quick: bool, repeats: int) -> dict:
-    """One configuration on all local devices of this process (DeviceRunner when more than one)."""
+def bench_jax(controller: str, dtype: str, batch: int, quick: bool, repeats: int, steps: int | None = None,
+              **sim_fields) -> dict:
+    """One configuration on all local devices of this process (DeviceRunner when more than one);
+    ``steps`` per run (default ``n_steps_for``), ``sim_fields`` further SimConfig fields (e.g. estimator)."""
     import jax
 
     from .parallel import DeviceRunner
     from .params import SimConfig
     from .sim import rollout, rollout_batch
 
-    n = n_steps_for(batch, quick)
-    cfg = SimConfig(controller=controller, dtype=dtype, horizon=n * 1e-3, log_every=10)
+    n = n_steps_for(batch, quick) if steps is None else steps
+    cfg = SimConfig(controller=controller, dtype=dtype, horizon=n * 1e-3, log_every=10, **sim_fields)
     with jax.enable_x64(dtype == "float64"):
         p, s, keys = batch_inputs(batch, dtype)
         p = jax.tree_util.tree_map(lambda x: x[0], p)  # one gain set for all runs, as in a campaign
