@@ -30,6 +30,15 @@ from .sampling import build, run_keys, sample
 from .spec import CampaignSpec, from_dict
 
 MARGINS = "margins"  # chunk-file key of the (B, n) requirement margins
+VECTOR = 16  # runs: a compiled batch is a whole number of 16-run vectors (see ``flown_batch``)
+
+
+def flown_batch(n: int) -> int:
+    """The batch a block of n runs is flown as: n rounded up to a multiple of VECTOR. XLA:CPU integrates
+    the runs of a lane group in SIMD vectors (16 float32 with AVX-512) plus a scalar remainder loop whose
+    last bits can differ (an ASMC run differed in U_R's 7th digit between chunks of 6 and 8); with whole
+    vectors, a run's numbers do not depend on the chunk size or its place in the chunk."""
+    return -(-max(n, 2) // VECTOR) * VECTOR
 
 
 def param_axes(varied: frozenset) -> Params:
@@ -83,7 +92,7 @@ def run_chunk(spec: CampaignSpec, params: Params, controller: str, idx: np.ndarr
               device=None) -> dict[str, np.ndarray]:
     """Metrics of runs ``idx`` under ``controller`` as {field: (len(idx), ...) numpy}, with the
     requirement margins under MARGINS, (len(idx), n) in ``spec.requirements.names`` order."""
-    pad = np.concatenate([idx, np.full(chunk - len(idx), idx[-1])])
+    pad = np.concatenate([idx, np.full(flown_batch(chunk) - len(idx), idx[-1])])
     res = run_table(spec, params, controller, sample(spec, pad), run_keys(spec, pad), device)
     return {k: v[: len(idx)] for k, v in res.items()}
 

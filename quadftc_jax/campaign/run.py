@@ -148,7 +148,7 @@ def save_trajectories(out: str, spec: CampaignSpec, params: Params, cols: dict, 
         worst = cols["run"][results.worst_runs(cols, c, k)].astype(int)
         rand = rng.choice(spec.runs, size=min(k, spec.runs), replace=False)
         idx = np.unique(np.concatenate([worst, rand]))
-        pad = np.concatenate([idx, idx[-1:]])  # batch >= 2, like every campaign chunk
+        pad = np.concatenate([idx, np.full(execute.flown_batch(len(idx)) - len(idx), idx[-1])])  # as chunks fly
         cfg = dataclasses.replace(spec.sim, controller=c)
         scen, p, varied = execute.inputs(spec, params, pad)  # the campaign's layout: the same numbers as its chunks
         axes = execute.param_axes(varied)

@@ -1,4 +1,5 @@
-"""Shared fixtures: one small campaign config and its reference results (computed once per session)."""
+"""Shared fixtures: one small campaign config and its reference results (computed once per session). The
+campaign machinery does not depend on the controller: ASMC, which compiles about twice as fast as ANFTSMC."""
 
 import os
 
@@ -12,7 +13,7 @@ name = "t"
 scenario = "nofault"
 runs = {runs}
 seed = 3
-controllers = ["anftsmc"]
+controllers = ["asmc"]
 [sim]
 horizon = 0.4
 [vary]

@@ -68,7 +68,7 @@ def cluster(tmp_path_factory):
         _wait_for(port, head)
         yield f"127.0.0.1:{port}", token
     finally:
-        for sig, wait in ((signal.SIGTERM, 30), (signal.SIGKILL, 10)):
+        for sig, wait in ((signal.SIGTERM, 5), (signal.SIGKILL, 10)):
             try:
                 os.killpg(head.pid, sig)
                 head.wait(wait)

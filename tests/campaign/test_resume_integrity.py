@@ -16,7 +16,7 @@ from quadftc_jax.config import ConfigError
 
 from .conftest import RUNS
 
-CHUNK = "chunks/anftsmc/c000002.npz"
+CHUNK = "chunks/asmc/c000002.npz"
 
 
 def _copy(reference, tmp_path) -> str:
@@ -58,12 +58,12 @@ def _empty(out):
 
 
 def _unrecorded(out):  # killed between the chunk's rename and the manifest update
-    _manifest(out, lambda m: json.dumps({**m, "checksums": {"anftsmc": {k: v for k, v in m["checksums"]["anftsmc"].items()
+    _manifest(out, lambda m: json.dumps({**m, "checksums": {"asmc": {k: v for k, v in m["checksums"]["asmc"].items()
                                                                         if k != "2"}}}))
 
 
 def _stray(out):  # a chunk file beyond the campaign's last chunk
-    shutil.copy(os.path.join(out, CHUNK), os.path.join(out, "chunks/anftsmc/c000099.npz"))
+    shutil.copy(os.path.join(out, CHUNK), os.path.join(out, "chunks/asmc/c000099.npz"))
 
 
 def _older_manifest(out):  # a campaign started before checksums were kept: every chunk is flown again
@@ -76,14 +76,14 @@ def test_a_damaged_or_unrecorded_chunk_is_flown_again(cfg, reference, tmp_path, 
     out = _copy(reference, tmp_path)
     damage(out)
     campaign.run(campaign.load(cfg), out, config_path=cfg, resume=True, progress=False)
-    warned = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("quadftc: warning: chunks/anftsmc/")]
+    warned = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("quadftc: warning: chunks/asmc/")]
     assert len(warned) == n_warned and all("flying it again" in ln for ln in warned)
     assert any(os.path.basename(CHUNK) in ln or "c000099" in ln for ln in warned)
     with open(os.path.join(out, "runs.csv")) as f:
         assert f.read() == reference[1]
-    sums = _manifest(out)["checksums"]["anftsmc"]
+    sums = _manifest(out)["checksums"]["asmc"]
     assert sorted(sums, key=int) == [str(k) for k in range(RUNS // 8)]  # every chunk recorded again
-    assert not os.path.exists(os.path.join(out, "chunks/anftsmc/c000099.npz"))
+    assert not os.path.exists(os.path.join(out, "chunks/asmc/c000099.npz"))
 
 
 def test_chunks_of_an_edited_chunk_size_are_flown_again(cfg, reference, tmp_path, capsys):
@@ -110,8 +110,8 @@ def test_the_cli_resumes_a_truncated_chunk_with_one_warning(cfg, reference, tmp_
 def test_a_fresh_campaign_records_every_chunk_checksum(reference):
     from quadftc_jax.campaign.results import sha256_file
 
-    sums = _manifest(reference[0])["checksums"]["anftsmc"]
-    assert sums == {str(k): sha256_file(os.path.join(reference[0], f"chunks/anftsmc/c{k:06d}.npz"))
+    sums = _manifest(reference[0])["checksums"]["asmc"]
+    assert sums == {str(k): sha256_file(os.path.join(reference[0], f"chunks/asmc/c{k:06d}.npz"))
                     for k in range(RUNS // 8)}
 
 
@@ -124,7 +124,7 @@ def test_a_fresh_campaign_records_every_chunk_checksum(reference):
     (lambda m: json.dumps({**m, "chunk": 0}), "chunk"), (lambda m: json.dumps({**m, "config": []}), "config"),
     (lambda m: json.dumps({**m, "gains": 3}), "gains"), (lambda m: json.dumps({**m, "digest": 5}), "digest"),
     (lambda m: json.dumps({**m, "checksums": []}), "checksums"),
-    (lambda m: json.dumps({**m, "checksums": {"anftsmc": {"0": 5}}}), "checksums"),
+    (lambda m: json.dumps({**m, "checksums": {"asmc": {"0": 5}}}), "checksums"),
     (lambda m: json.dumps({**m, "config": {**m["config"], "campaign": 3}}), "controllers"),
 ])
 def test_an_edited_or_incomplete_manifest_is_refused_naming_it(cfg, reference, tmp_path, capsys, change, what):

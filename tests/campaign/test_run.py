@@ -22,7 +22,8 @@ def _cli(*args):
 
 
 def test_runs_csv_does_not_depend_on_chunk_size(cfg, reference, tmp_path):
-    campaign.run(campaign.load(cfg), str(tmp_path), config_path=cfg, chunk=6, progress=False)
+    """Chunks of 20 (flown as batches of 32) against the reference's 8 (flown as 16)."""
+    campaign.run(campaign.load(cfg), str(tmp_path), config_path=cfg, chunk=20, progress=False)
     assert (tmp_path / "runs.csv").read_text() == reference[1]
     assert reference[1].count("\n") == RUNS + 1
 
@@ -30,7 +31,7 @@ def test_runs_csv_does_not_depend_on_chunk_size(cfg, reference, tmp_path):
 def test_kill_9_then_resume_on_two_devices_gives_identical_results(cfg, reference, tmp_path):
     out = str(tmp_path / "killed")
     p = _cli(cfg, "--out", out, "--chunk", "2", "--devices", "1")
-    chunks = os.path.join(out, "chunks", "anftsmc")
+    chunks = os.path.join(out, "chunks", "asmc")
     t0 = time.time()
     finished = lambda: [f for f in os.listdir(chunks) if f.endswith(".npz")] if os.path.isdir(chunks) else []
     while not finished() and p.poll() is None and time.time() - t0 < 300:
@@ -62,7 +63,7 @@ def test_a_changed_config_or_an_existing_folder_is_refused(cfg, reference):
 
 def test_summary_and_plots_of_a_finished_campaign(reference, capsys):
     out, _, s = reference
-    a = s["controllers"]["anftsmc"]
+    a = s["controllers"]["asmc"]
     ok = a["success"]
     assert a["runs"] == RUNS and 0 <= ok["wilson95"][0] <= ok["rate"] <= ok["wilson95"][1] <= 1
     assert ok["clopper_pearson95"][0] <= ok["rate"] <= ok["clopper_pearson95"][1]
@@ -80,7 +81,7 @@ def test_until_ci_flies_a_prefix_equal_to_the_fixed_size_campaign_and_resumes_to
     s = campaign.run(campaign.load(cfg), out, config_path=cfg, chunk=4, progress=False, until_ci=0.4)
     n = s["runs"]
     assert 0 < n < RUNS and n % 4 == 0
-    lo, hi = s["controllers"]["anftsmc"]["success"]["wilson95"]
+    lo, hi = s["controllers"]["asmc"]["success"]["wilson95"]
     assert hi - lo < 0.4
     csv = (tmp_path / "seq" / "runs.csv").read_text()
     assert csv == "".join(reference[1].splitlines(keepends=True)[: n + 1])
