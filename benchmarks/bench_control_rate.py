@@ -4,6 +4,7 @@ settling time, PPF ratio, fault-estimation error, the default requirements' marg
 variation of thrust and torques) and the first rate at which a default requirement fails.
 
     python benchmarks/bench_control_rate.py [--out benchmarks/out] [--rates 1000 500 250 100] [--horizon 25]
+                                            [--dt 0.001] [--controllers anftsmc asmc se3]
 
 Writes OUT/control_rate.json, OUT/control_rate.md and OUT/control_rate.png.
 """
@@ -26,15 +27,16 @@ CONTROLLERS = ("anftsmc", "asmc", "se3")
 nan_max = lambda a: float(np.nanmax(a)) if np.any(np.isfinite(a)) else None
 
 
-def fly(controller: str, rate: float, horizon: float) -> dict:
+def fly(controller: str, rate: float, horizon: float, dt: float = 1e-3) -> dict:
     scen, params = paper(), Params.paper()
-    cfg = SimConfig(controller=controller, horizon=horizon, log_every=1, control_rate=rate)
+    cfg = SimConfig(controller=controller, horizon=horizon, dt=dt, log_every=1, control_rate=rate)
     t0 = time.perf_counter()
     rec = simulate(scen, params, cfg, key=0)
     m = metrics.run_metrics(rec, scen, params.ppf, cfg)
     req = requirements.run_margins(rec, scen, params, cfg)
     return {"controller": controller, "control_rate": rate, "wall_s": time.perf_counter() - t0,
-            "alive": bool(rec.alive.all()), "rms_pos": float(np.linalg.norm(m.rms_pos)),
+            "alive": bool(rec.alive.all()),
+            "diverged_at": None if rec.alive.all() else float(rec.t[np.argmin(rec.alive)]), "rms_pos": float(np.linalg.norm(m.rms_pos)),
             "settle_pos": nan_max(m.settle_pos), "ppf_ratio": float(np.max(m.ppf_ratio)),
             "fault_est_err": nan_max(m.fault_est_err), "chatter_thrust": float(m.chatter_thrust),
             "chatter_torque": float(m.chatter_torque), "held": req["held"], "margin_min": req["margin_min"],
@@ -47,12 +49,12 @@ def fmt(v, f="{:.3g}"):
 
 def table(rows: list, rates: list) -> str:
     names = list(rows[0]["margins"])
-    head = ["controller", "loop", "alive", "RMS |e_p| [m]", "settle [s]", "PPF ratio", "est. err", "TV Uz [N]",
+    head = ["controller", "loop", "alive (diverged at)", "RMS |e_p| [m]", "settle [s]", "PPF ratio", "est. err", "TV Uz [N]",
             "TV U_R [N m]", "margin min"] + names
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         loop = "continuous" if not r["control_rate"] else f"{r['control_rate']:g} Hz"
-        lines.append("| " + " | ".join([r["controller"], loop, "yes" if r["alive"] else "NO", fmt(r["rms_pos"]),
+        lines.append("| " + " | ".join([r["controller"], loop, "yes" if r["alive"] else f"NO ({r['diverged_at']:.2f} s)", fmt(r["rms_pos"]),
                                         fmt(r["settle_pos"]), fmt(r["ppf_ratio"]), fmt(r["fault_est_err"]),
                                         fmt(r["chatter_thrust"]), fmt(r["chatter_torque"]), fmt(r["margin_min"])]
                                        + [fmt(r["margins"][n]) for n in names]) + " |")
@@ -110,12 +112,13 @@ def main() -> None:
     ap.add_argument("--rates", type=float, nargs="+", default=[1000.0, 500.0, 250.0, 100.0])
     ap.add_argument("--horizon", type=float, default=25.0)
     ap.add_argument("--controllers", nargs="+", default=list(CONTROLLERS))
+    ap.add_argument("--dt", type=float, default=1e-3, help="RK4 step [s] (rates above 1/dt need a smaller one)")
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
     rows = []
     for c in a.controllers:
         for f in [0.0] + a.rates:
-            rows.append(fly(c, f, a.horizon))
+            rows.append(fly(c, f, a.horizon, a.dt))
             print(json.dumps({k: v for k, v in rows[-1].items() if k != "margins"}), flush=True)
     with open(os.path.join(a.out, "control_rate.json"), "w") as fh:
         json.dump(rows, fh, indent=1)
