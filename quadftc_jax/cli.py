@@ -226,7 +226,8 @@ def stat(pct: dict, key: str, spec: str) -> str:
 
 def print_summary(s: dict) -> None:
     """The campaign's verdict table: success with both 95 % intervals, the smallest margin, which
-    requirements failed how often; McNemar p of every controller pair."""
+    requirements failed how often; success per control rate (``vary.control_rate``); McNemar p of every
+    controller pair."""
     names = [n for n, r in s["requirements"].items() if r["enabled"]]
     print(f"{'controller':10s} {'runs':>7s} {'success':>8s} {'wilson95':>15s} {'clopper-pearson95':>17s} "
           f"{'margin p5/p50':>14s}  failed: " + " ".join(names))
@@ -237,6 +238,12 @@ def print_summary(s: dict) -> None:
         print(f"{c:10s} {r['runs']:7d} {ok['rate']:8.3f} {f'[{w[0]:.3f}, {w[1]:.3f}]':>15s} "
               f"{f'[{cp[0]:.3f}, {cp[1]:.3f}]':>17s} {stat(m, 'p5', '>6.2f')}/{stat(m, 'p50', '<7.2f')}  "
               f"        {fails}")
+    for c, r in s["controllers"].items():
+        if "success_by_control_rate" in r:
+            first = r["first_failing_rate"]
+            print(f"{c}: success by control rate [Hz] (0: continuous) "
+                  + ", ".join(f"{f} {x['rate']:.3f}" for f, x in r["success_by_control_rate"].items())
+                  + f"; first failing rate {'none' if first is None else f'{first:g} Hz'}")
     for pair, t in s.get("paired", {}).items():
         x = t["success"]
         print(f"paired {pair}: both {x['both']}, only first {x['only_first']}, only second {x['only_second']}, "

@@ -268,6 +268,42 @@ def test_no_warning_when_every_fault_starts_within_the_horizon(capsys):
     assert len(err) == 1 and "phi (t0 = 12 s)" in err[0] and "theta (t0 = 5 s)" in err[0] and "y (" not in err[0]
 
 
+# -- 7. `vary.control_rate`: a grid or a fixed value, each value a valid sim.control_rate ----------------------------
+
+RATE = "[campaign]\nruns = 4\n[sim]\n{sim}[vary]\ncontrol_rate = {leaf}\n"
+H = "horizon = 0.2\n"
+
+
+@pytest.mark.parametrize("sim, leaf, names", [
+    (H, "{ dist = 'uniform', low = 100, high = 1000 }", ("vary.control_rate", "uniform", "grid")),
+    (H, "{ dist = 'choice', values = [0, 100] }", ("vary.control_rate", "choice", "compiled program")),
+    (H, "{ dist = 'loguniform', low = 100, high = 1000 }", ("vary.control_rate", "loguniform")),
+    (H, "{ dist = 'grid', values = [0, 300] }", ("vary.control_rate = 300", "whole number of dt")),
+    (H, "{ dist = 'grid', values = [0, 2000] }", ("vary.control_rate = 2000", "RK4 step rate")),
+    (H, "{ dist = 'grid', values = [0, -100] }", ("vary.control_rate", "allowed interval")),
+    (H, "{ dist = 'grid', values = [0, inf] }", ("vary.control_rate",)),
+    (H, "{ dist = 'grid', values = [0, 'fast'] }", ("vary.control_rate",)),
+    (H, "{ dist = 'grid', values = [] }", ("vary.control_rate.values",)),
+    (H, "'fast'", ("vary.control_rate",)),
+    ("horizon = 0.25\nlog_every = 10\n", "{ dist = 'grid', values = [0, 50] }",
+     ("vary.control_rate = 50", "whole number of control periods")),
+    (H + "log_every = 4\n", "{ dist = 'grid', values = [200] }", ("vary.control_rate = 200", "log_every = 4")),
+    (H + "estimator = 'tsekf'\n", "{ dist = 'grid', values = [0, 100] }", ("vary.control_rate = 100", "TSEKF")),
+    (H + "control_rate = 100.0\n", "{ dist = 'grid', values = [0, 100] }", ("vary.control_rate", "sim.control_rate")),
+])
+def test_campaign_refuses_a_bad_vary_control_rate(tmp_path, capsys, sim, leaf, names):
+    text = RATE.format(sim=sim, leaf=leaf)
+    refused(capsys, ["campaign", toml(tmp_path, text), "--out", tmp_path / "o"], *names)
+
+
+@pytest.mark.parametrize("cmd", ["falsify", "tune"])
+def test_falsify_and_tune_refuse_vary_control_rate(tmp_path, capsys, cmd):
+    text = RATE.format(sim=H, leaf="{ dist = 'grid', values = [0, 100] }")
+    if cmd == "tune":
+        text = text.replace("runs = 4\n", "")
+    refused(capsys, [cmd, toml(tmp_path, text), "--out", tmp_path / "o"], "vary.control_rate", "sim.control_rate")
+
+
 # -- 9. `quadftc plot` on a folder that is not a campaign -----------------------------------------------------------
 
 def _folder(tmp_path, kind):

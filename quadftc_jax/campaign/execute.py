@@ -1,7 +1,9 @@
 """Run chunks of a campaign: one jitted rollout_batch -> vmap(metrics) per (controller, chunk size).
 
 A chunk is a fixed-size block of run indices (the last one padded by repeating its final run, then
-trimmed), so every chunk of a campaign hits the same compiled function. Two executors:
+trimmed), so every chunk of a campaign hits the same compiled function. A campaign that varies
+``control_rate`` flies each chunk's runs of one rate together under that rate's program, padded the same
+way to one group size per campaign (``rate_group``). Two executors:
 
 - ``local``: one worker thread per local XLA device (``--devices N`` host devices on a CPU), each
   pulling whole chunks from a queue and running them on its device. Results do not depend on
@@ -14,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 from collections.abc import Iterator
 
 import jax
@@ -30,6 +33,7 @@ from .sampling import build, run_keys, sample
 from .spec import CampaignSpec, from_dict
 
 MARGINS = "margins"  # chunk-file key of the (B, n) requirement margins
+RATE = "control_rate"  # the vary quantity flown as SimConfig.control_rate (one compiled program per value)
 
 
 def param_axes(varied: frozenset) -> Params:
@@ -81,18 +85,58 @@ def chunk_indices(runs: int, chunk: int, k: int) -> np.ndarray:
 
 def run_chunk(spec: CampaignSpec, params: Params, controller: str, idx: np.ndarray, chunk: int,
               device=None) -> dict[str, np.ndarray]:
-    """Metrics of runs ``idx`` under ``controller`` as {field: (len(idx), ...) numpy}, with the
-    requirement margins under MARGINS, (len(idx), n) in ``spec.requirements.names`` order."""
-    pad = np.concatenate([idx, np.full(chunk - len(idx), idx[-1])])
-    res = run_table(spec, params, controller, sample(spec, pad), run_keys(spec, pad), device)
-    return {k: v[: len(idx)] for k, v in res.items()}
+    """Metrics of runs ``idx`` (at most ``chunk``) under ``controller`` as {field: (len(idx), ...) numpy},
+    with the requirement margins under MARGINS, (len(idx), n) in ``spec.requirements.names`` order."""
+    return run_table(spec, params, controller, sample(spec, idx), run_keys(spec, idx), device, chunk)
 
 
-def run_table(spec: CampaignSpec, params: Params, controller: str, table: dict, keys, device=None
-              ) -> dict[str, np.ndarray]:
-    """``run_chunk`` of the B runs given by ``table`` ({quantity name: (B,)}) and their disturbance
-    keys (B,); B is the compiled batch size."""
+def rate_groups(spec: CampaignSpec, table: dict, n: int) -> list[tuple[float, np.ndarray]]:
+    """[(control rate [Hz], positions of its runs)] of the n runs of ``table``: one group per value of
+    ``vary.control_rate`` the runs take, or the sim's own rate for all of them."""
+    if RATE not in table:
+        return [(spec.sim.control_rate, np.arange(n))]
+    rates = np.asarray(table[RATE], np.float64)
+    return [(float(v), np.nonzero(rates == v)[0]) for v in np.unique(rates)]
+
+
+def rate_group(spec: CampaignSpec, chunk: int) -> int:
+    """Compiled batch size of the runs of one control rate in a chunk: the largest count of one rate in
+    any chunk of ``chunk`` runs of the campaign (grid arithmetic), at least 2 like every chunk, so that each
+    (controller, rate) compiles once; ``chunk`` itself where the rate is not a grid quantity."""
+    names = [d.name for d in spec.grid]
+    if RATE not in names:
+        return chunk
+    return _largest_group(spec.runs, tuple(len(d.values) for d in spec.grid), names.index(RATE), chunk)
+
+
+@functools.cache
+def _largest_group(runs: int, lens: tuple[int, ...], pos: int, chunk: int) -> int:
+    i = np.arange(runs)
+    r = (i % math.prod(lens) // math.prod(lens[pos + 1:])) % lens[pos]  # sampling.grid_index
+    return max(2, int(np.bincount(i // chunk * lens[pos] + r).max()))
+
+
+def run_table(spec: CampaignSpec, params: Params, controller: str, table: dict, keys, device=None,
+              chunk: int | None = None) -> dict[str, np.ndarray]:
+    """Metrics of the n runs given by ``table`` ({quantity name: (n,)}) and their disturbance keys (n,), as
+    ``run_chunk`` returns them. The runs of each control rate (``rate_groups``) fly together under that
+    rate's program, padded by repeating their final run to ``rate_group(spec, chunk)`` runs (``chunk``: the
+    campaign's chunk size; None: this table's largest group), and come back in table order."""
     cfg = dataclasses.replace(spec.sim, controller=controller)
+    groups = rate_groups(spec, table, len(keys))
+    size = rate_group(spec, chunk) if chunk else max(len(sel) for _, sel in groups)
+    out: dict[str, np.ndarray] = {}
+    for rate, sel in groups:
+        pad = np.concatenate([sel, np.full(size - len(sel), sel[-1])])
+        res = _fly(spec, params, dataclasses.replace(cfg, control_rate=rate),
+                   {k: np.asarray(v)[pad] for k, v in table.items()}, keys[pad], device)
+        for k, v in res.items():
+            out.setdefault(k, np.empty((len(keys), *v.shape[1:]), v.dtype))[sel] = v[: len(sel)]
+    return out
+
+
+def _fly(spec: CampaignSpec, params: Params, cfg, table: dict, keys, device) -> dict[str, np.ndarray]:
+    """One compiled chunk (``_chunk_fn``) of the runs of ``table`` under ``cfg``."""
     scen, p, varied = layout(spec, params, table, len(keys))
     with jax.enable_x64(cfg.dtype == "float64"):
         args = (cast_floats(p, cfg.jnp_dtype), cast_floats(scen, cfg.jnp_dtype), keys)

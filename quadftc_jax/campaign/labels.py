@@ -10,7 +10,8 @@ LOAD = {"rho0": "payload rho0 [kg]", "t0": "load change time [s]", "rate": "load
 METRICS = {"margin_min": "smallest requirement margin", "ppf_ratio_max": "max PPF ratio |e| / (kappa mu)",
            "rms_pos_norm": "position error RMS [m]", "rms_att_norm": "attitude error RMS [rad]",
            "max_U_R_max": "max torque [N m]", "recovery_pos_max": "longest position recovery [s]",
-           "noise": "disturbance bound [m/s^2, rad/s^2]", "cell": "grid cell"}
+           "noise": "disturbance bound [m/s^2, rad/s^2]", "cell": "grid cell",
+           "control_rate": "control rate [Hz] (0: continuous)"}
 
 
 def label(name: str) -> str:

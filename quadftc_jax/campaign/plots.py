@@ -12,6 +12,7 @@ import numpy as np
 from ..limits import ConfigError
 from ..plots import COLORS, NAMES, _legend, _save, plt
 from ..requirements import DEFAULTS
+from .execute import RATE
 from .labels import label
 from .results import read_manifest, read_runs_csv
 from .stats import wilson
@@ -29,9 +30,13 @@ def _rate(ok: np.ndarray) -> tuple[float, float, float]:
     return (k / n if n else np.nan), lo, hi
 
 
-def _groups(x: np.ndarray):
-    """(masks, x positions, tick labels or None) of a sampled quantity: one group per value of a label,
-    grid or choice quantity, else N_BINS quantile bins."""
+def _groups(x: np.ndarray, q: str = ""):
+    """(masks, x positions, tick labels or None) of a sampled quantity ``q``: one group per value of a label,
+    grid or choice quantity, else N_BINS quantile bins; control rates as categories, fastest (0: the
+    continuous loop) first."""
+    if q == RATE:
+        levels = sorted(np.unique(x), key=lambda v: -np.inf if v == 0 else -v)
+        return [x == v for v in levels], np.arange(len(levels)), [f"{v:g}" for v in levels]
     if x.dtype.kind in "UO":
         levels = sorted(set(x))
         return [x == v for v in levels], np.arange(len(levels)), levels
@@ -51,7 +56,7 @@ def _rates(ax, ok, groups, centers, **style):
 
 def success_vs(cols: dict, q: str, controllers, path):
     """Success rate (every requirement held) with Wilson 95 % bars against one sampled quantity."""
-    groups, centers, ticks = _groups(cols[q])
+    groups, centers, ticks = _groups(cols[q], q)
     fig, ax = plt.subplots(figsize=(6, 3.8))
     for c in controllers:
         sel = cols["controller"] == c
@@ -67,7 +72,7 @@ def success_vs(cols: dict, q: str, controllers, path):
 
 def requirements_vs(cols: dict, q: str, controllers, names, path):
     """Each requirement's pass rate against one sampled quantity, one panel per controller."""
-    groups, centers, ticks = _groups(cols[q])
+    groups, centers, ticks = _groups(cols[q], q)
     fig, axes = plt.subplots(1, len(controllers), figsize=(5.2 * len(controllers), 3.6), squeeze=False)
     for ax, c in zip(axes[0], controllers, strict=True):
         sel = cols["controller"] == c

@@ -8,7 +8,8 @@
                            pass.<r> per requirement), then the metrics
     DIR/summary.json       per controller: success rate and each requirement's pass rate with Wilson
                            and Clopper-Pearson 95 % intervals, margin and metric percentiles, worst
-                           runs; for every pair of controllers the paired table and exact McNemar p
+                           runs; for every pair of controllers the paired table and exact McNemar p;
+                           under vary.control_rate the success per rate and the first failing rate
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ import numpy as np
 from ..limits import ConfigError
 from ..metrics import EVENT_LABELS, json_ready
 from ..model.faults import CHANNELS
-from .execute import MARGINS
+from .execute import MARGINS, RATE
 from .spec import AXES, CampaignSpec
 from .stats import mcnemar, rate
 
@@ -264,7 +265,8 @@ def summarise(cols: dict, spec: CampaignSpec, quantities: list[str], n_worst: in
                                  "applies": int(np.isfinite(np.asarray(cols[f"margin.{n}"][sel], float)).sum()),
                                  "margin": percentiles(cols[f"margin.{n}"][sel])} for n in names},
             "metrics": {k: percentiles(cols[k][sel]) for k in metric_cols},
-            "worst": [{k: json_ready(cols[k][i]) for k in keep} for i in worst_runs(cols, c, n_worst)]}
+            "worst": [{k: json_ready(cols[k][i]) for k in keep} for i in worst_runs(cols, c, n_worst)],
+            **(by_control_rate(cols, sel) if RATE in quantities else {})}
     pairs = [(a, b) for i, a in enumerate(spec.controllers) for b in spec.controllers[i + 1:]]
     if pairs:
         of = lambda c, k: cols[k][cols["controller"] == c].astype(bool)
@@ -272,6 +274,19 @@ def summarise(cols: dict, spec: CampaignSpec, quantities: list[str], n_worst: in
                                          **{n: mcnemar(of(a, f"pass.{n}"), of(b, f"pass.{n}")) for n in names}}
                          for a, b in pairs}
     return out
+
+
+def by_control_rate(cols: dict, sel: np.ndarray) -> dict:
+    """Success per control rate of the rows ``sel`` (keys "%g" Hz, fastest first: 0, the continuous
+    loop, counts as an infinite rate) and ``first_failing_rate``: going down from the fastest, the first
+    rate [Hz] whose success rate is below 1 (None if every rate's runs all succeed). It does not claim that
+    every slower rate fails too: the per-rate rates say that."""
+    rates = np.asarray(cols[RATE], np.float64)[sel]
+    ok = cols["success"][sel].astype(bool)
+    order = sorted(np.unique(rates), key=lambda v: -np.inf if v == 0 else -v)
+    per = {f"{v:g}": rate(ok[rates == v]) for v in order}
+    first = next((float(v) for v in order if per[f"{v:g}"]["rate"] < 1), None)
+    return {"success_by_control_rate": per, "first_failing_rate": first}
 
 
 def write_json(path: str, obj) -> None:

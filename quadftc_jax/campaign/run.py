@@ -140,7 +140,7 @@ def check_all(spec: CampaignSpec, params: Params) -> None:
 
 def save_trajectories(out: str, spec: CampaignSpec, params: Params, cols: dict, k: int) -> None:
     """Re-simulate (deterministically) the k worst and k random runs of each controller with their
-    full log and save them as DIR/trajectories/<controller>_run<i>.npz."""
+    full log and save them as DIR/trajectories/<controller>_run<i>.npz (each run at its control rate)."""
     rng = np.random.default_rng(spec.seed)
     d = os.path.join(out, "trajectories")
     os.makedirs(d, exist_ok=True)
@@ -148,18 +148,25 @@ def save_trajectories(out: str, spec: CampaignSpec, params: Params, cols: dict, 
         worst = cols["run"][results.worst_runs(cols, c, k)].astype(int)
         rand = rng.choice(spec.runs, size=min(k, spec.runs), replace=False)
         idx = np.unique(np.concatenate([worst, rand]))
-        pad = np.concatenate([idx, idx[-1:]])  # batch >= 2, like every campaign chunk
-        cfg = dataclasses.replace(spec.sim, controller=c)
-        scen, p, varied = execute.inputs(spec, params, pad)  # the campaign's layout: the same numbers as its chunks
-        axes = execute.param_axes(varied)
-        with jax.enable_x64(cfg.dtype == "float64"):
-            recs = jax.jit(lambda p, s, key, cfg=cfg, axes=axes: rollout_batch(p, s, key, cfg, in_axes=(axes, 0))[0])(
-                cast_floats(p, cfg.jnp_dtype), cast_floats(scen, cfg.jnp_dtype), run_keys(spec, pad))
-        for j, i in enumerate(idx):
-            fields = {f: np.asarray(getattr(recs, f))[j] for f in recs._fields}
-            ppf = jax.tree_util.tree_map(lambda a, j=j: a[j], p.ppf) if "ppf" in varied else p.ppf
-            np.savez_compressed(os.path.join(d, f"{c}_run{i}.npz"), kappa_u=np.asarray(ppf.kappa_u),
-                                kappa_l=np.asarray(ppf.kappa_l), worst=i in worst, **fields)
+        for rate, sel in execute.rate_groups(spec, sample(spec, idx), len(idx)):
+            cfg = dataclasses.replace(spec.sim, controller=c, control_rate=rate)
+            _save_runs(d, spec, params, cfg, idx[sel], worst)
+
+
+def _save_runs(d: str, spec: CampaignSpec, params: Params, cfg, idx: np.ndarray, worst: np.ndarray) -> None:
+    """Fly runs ``idx`` under ``cfg`` with their full log and save each as d/<controller>_run<i>.npz."""
+    pad = np.concatenate([idx, idx[-1:]])  # batch >= 2, like every campaign chunk
+    scen, p, varied = execute.inputs(spec, params, pad)  # the campaign's layout: the same numbers as its chunks
+    axes = execute.param_axes(varied)
+    with jax.enable_x64(cfg.dtype == "float64"):
+        recs = jax.jit(lambda p, s, key, cfg=cfg, axes=axes: rollout_batch(p, s, key, cfg, in_axes=(axes, 0))[0])(
+            cast_floats(p, cfg.jnp_dtype), cast_floats(scen, cfg.jnp_dtype), run_keys(spec, pad))
+    for j, i in enumerate(idx):
+        fields = {f: np.asarray(getattr(recs, f))[j] for f in recs._fields}
+        ppf = jax.tree_util.tree_map(lambda a, j=j: a[j], p.ppf) if "ppf" in varied else p.ppf
+        np.savez_compressed(os.path.join(d, f"{cfg.controller}_run{i}.npz"), kappa_u=np.asarray(ppf.kappa_u),
+                            kappa_l=np.asarray(ppf.kappa_l), worst=i in worst, control_rate=cfg.control_rate,
+                            **fields)
 
 
 def prefix_is_narrow(out: str, spec: CampaignSpec, n: int, width: float) -> bool:

@@ -77,18 +77,27 @@ def sample(spec: CampaignSpec, idx) -> dict[str, np.ndarray]:
     """{quantity name: (B,) values} for runs ``idx`` (labels as str arrays), plus ``cell`` for grids."""
     idx = np.asarray(idx, dtype=np.int64)
     table: dict[str, np.ndarray] = {}
-    cell, stride = idx % spec.n_cells, spec.n_cells
     for d in spec.dists:
         if d.kind == "grid":
-            stride //= len(d.values)
-            table[d.name] = _values(d, d.values)[(cell // stride) % len(d.values)]
+            table[d.name] = _values(d, d.values)[grid_index(spec, d.name, idx)]
         elif d.kind == "fixed":
             table[d.name] = np.repeat(_values(d, d.values), len(idx))
         else:
             table[d.name] = _draw(d, spec.seed, idx)
     if spec.grid:
-        table["cell"] = cell
+        table["cell"] = idx % spec.n_cells
     return table
+
+
+def grid_index(spec: CampaignSpec, name: str, idx: np.ndarray) -> np.ndarray:
+    """(B,) index into grid leaf ``name``'s values of runs ``idx`` (int): run i takes cell i mod n_cells,
+    the first grid leaf slowest."""
+    stride = spec.n_cells
+    for d in spec.grid:
+        stride //= len(d.values)
+        if d.name == name:
+            return (np.asarray(idx, np.int64) % spec.n_cells // stride) % len(d.values)
+    raise KeyError(f"{name} is not a grid quantity of the campaign")
 
 
 def _broadcast(tree, n: int):

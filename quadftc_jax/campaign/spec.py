@@ -16,6 +16,10 @@ A leaf is a bare value (fixed) or a table with ``dist`` = fixed | uniform | logu
 std, optional low/high: truncated) | choice (values, optional weights) | grid (values, or low/high/num).
 Grid leaves form a full-factorial design; run i takes cell i mod n_cells (first grid leaf slowest).
 
+``control_rate`` (Hz, 0 = the continuous loop; ``SimConfig.control_rate``) is a fixed value or a grid (each
+rate is its own compiled program), each value checked as ``sim.control_rate`` would be; it is the slowest
+grid leaf, so adding it leaves the other grid leaves' values of every run unchanged.
+
 An optional ``[ppf]`` table sets the funnel's mu0: a number or 3 numbers [m], or ``mu0 = "auto"``
 (``control.ppf.auto_mu0``: per run, the funnel opens so that the run's start sits at ratio ``r0``,
 default 0.6, 0 < r0 < 1).
@@ -192,9 +196,30 @@ def _gain_dists(table: dict) -> list[Dist]:
     return out
 
 
-def _vary(table: dict, horizon: float, actuators: str) -> tuple[list[Dist], int]:
-    check_keys(table, {"fault", "load", "noise", "p0_offset", "gains"}, "vary.")
-    dists: list[Dist] = []
+def _control_rate(leaf: Any, sim: SimConfig) -> Dist:
+    """The ``vary.control_rate`` leaf: a fixed value or a grid of rates [Hz] (0: continuous), each one
+    validated as ``sim.control_rate`` (ConfigError naming vary.control_rate and the value)."""
+    if sim.control_rate:
+        raise ConfigError(f"vary.control_rate and sim.control_rate = {sim.control_rate:g} are both given: "
+                          "set the rate in one of them")
+    d = _dist("control_rate", leaf, (0.0, INF), None)
+    if d.kind not in ("fixed", "grid"):
+        raise ConfigError(f"vary.control_rate: dist = {d.kind!r} is not allowed; each rate is its own compiled "
+                          "program: use a grid of values or a fixed value")
+    for v in d.values:
+        try:
+            validate_config(dataclasses.replace(sim, control_rate=float(v)))
+        except ValueError as e:
+            why = str(e).replace("config.control_rate", "vary.control_rate")
+            raise ConfigError(why if f"vary.control_rate = {v:g}" in why
+                              else f"vary.control_rate = {v:g} Hz: {why.removeprefix('vary.control_rate: ')}") from e
+    return d
+
+
+def _vary(table: dict, sim: SimConfig) -> tuple[list[Dist], int]:
+    check_keys(table, {"fault", "load", "noise", "p0_offset", "gains", "control_rate"}, "vary.")
+    horizon, actuators = sim.horizon, sim.actuators
+    dists: list[Dist] = [_control_rate(table["control_rate"], sim)] if "control_rate" in table else []
     faults = table.get("fault", [])
     faults = [faults] if isinstance(faults, dict) else faults
     if not isinstance(faults, list):
@@ -281,7 +306,7 @@ def from_dict(d: dict, runs: int | None = None, controllers: list[str] | None = 
         validate_config(sim)
     except ValueError as e:
         raise ConfigError(f"sim: {e}") from e
-    dists, n_faults = _vary(d.get("vary", {}), sim.horizon, sim.actuators)
+    dists, n_faults = _vary(d.get("vary", {}), sim)
     cells = number(math.prod(len(x.values) for x in dists if x.kind == "grid"), "the grid's number of cells", 1,
                    MAX_RUNS, integer=True)
     repeats = number(c.get("repeats", 1), "campaign.repeats", 1, MAX_RUNS, integer=True)

@@ -133,6 +133,9 @@ def load(path: str, controller: str | None = None, flags: dict | None = None) ->
     """(spec, options, the file's parsed table) of a campaign file; ``controller`` (--controller)
     replaces the file's controllers."""
     d = read_toml(path)
+    if isinstance(d.get("vary"), dict) and "control_rate" in d["vary"]:
+        raise ConfigError("vary.control_rate: quadftc falsify searches one compiled program; set sim.control_rate "
+                          "for a single rate")
     spec = from_dict(d, controllers=[controller] if controller else None)
     table = d.get("falsify", {})
     if not isinstance(table, dict):

@@ -88,6 +88,9 @@ def _campaign(d: dict, seed: int, runs: int, vary: dict, where: str):
                           f"{sorted(CAMPAIGN_KEYS)} (the runs and the controller are the tuner's)")
     if isinstance(vary, dict) and "gains" in vary:
         raise ConfigError(f"{where}.gains: the tuned gains cannot be varied; give the initial ones in [gains.initial]")
+    if isinstance(vary, dict) and "control_rate" in vary:
+        raise ConfigError(f"{where}.control_rate: the tuner flies one compiled program; set sim.control_rate for a "
+                          "single rate")
     table = {"campaign": {**c, "seed": seed, "runs": runs, "controllers": ["anftsmc"]}, "sim": d.get("sim", {}),
              "vary": vary, **{k: d[k] for k in ("requirements", "ppf") if k in d}}
     try:
