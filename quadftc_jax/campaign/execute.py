@@ -34,6 +34,9 @@ from .spec import CampaignSpec, from_dict
 
 MARGINS = "margins"  # chunk-file key of the (B, n) requirement margins
 RATE = "control_rate"  # the vary quantity flown as SimConfig.control_rate (one compiled program per value)
+# smallest control-rate group: XLA:CPU computes the last run of a batch of 2 to 4 to other last bits than
+# the rest (measured, continuous and sampled-data loops alike; batches of 5 or more agree lane for lane)
+MIN_GROUP = 8
 
 
 def param_axes(varied: frozenset) -> Params:
@@ -101,19 +104,20 @@ def rate_groups(spec: CampaignSpec, table: dict, n: int) -> list[tuple[float, np
 
 def rate_group(spec: CampaignSpec, chunk: int) -> int:
     """Compiled batch size of the runs of one control rate in a chunk: the largest count of one rate in
-    any chunk of ``chunk`` runs of the campaign (grid arithmetic), at least 2 like every chunk, so that each
-    (controller, rate) compiles once; ``chunk`` itself where the rate is not a grid quantity."""
+    any chunk of ``chunk`` runs of the campaign (grid arithmetic), so that each (controller, rate) compiles
+    once, and at least min(MIN_GROUP, chunk); ``chunk`` itself where the rate is not a grid quantity."""
     names = [d.name for d in spec.grid]
     if RATE not in names:
         return chunk
-    return _largest_group(spec.runs, tuple(len(d.values) for d in spec.grid), names.index(RATE), chunk)
+    largest = _largest_group(spec.runs, tuple(len(d.values) for d in spec.grid), names.index(RATE), chunk)
+    return max(largest, min(MIN_GROUP, chunk))
 
 
 @functools.cache
 def _largest_group(runs: int, lens: tuple[int, ...], pos: int, chunk: int) -> int:
     i = np.arange(runs)
     r = (i % math.prod(lens) // math.prod(lens[pos + 1:])) % lens[pos]  # sampling.grid_index
-    return max(2, int(np.bincount(i // chunk * lens[pos] + r).max()))
+    return int(np.bincount(i // chunk * lens[pos] + r).max())
 
 
 def run_table(spec: CampaignSpec, params: Params, controller: str, table: dict, keys, device=None,

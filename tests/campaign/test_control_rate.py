@@ -17,15 +17,16 @@ from quadftc_jax.campaign.labels import label
 from quadftc_jax.campaign.plots import _groups, draw
 from quadftc_jax.campaign.sampling import grid_index, sample
 from quadftc_jax.campaign.stats import wilson
+from quadftc_jax.params import Params
 from quadftc_jax.tables import read_toml
 
-RUNS, CHUNK = 7, 5  # rates (0, 0, 100, 100, 0), (0, 100): groups of 3, 2, 1 and 1, all padded to 3
+RUNS, CHUNK = 7, 5  # rates (0, 0, 100, 100, 0), (0, 100): groups of 3, 2, 1 and 1, all padded to 5
 BASE = """
 [campaign]
 name = "rate"
 scenario = "nofault"
 runs = 7
-seed = 5
+seed = 0
 controllers = ["asmc"]
 [sim]
 horizon = 0.4
@@ -34,11 +35,23 @@ log_every = 4
 {sim}
 [vary]
 {vary}
-noise = {{ dist = "uniform", low = 0.0, high = 0.3 }}
+noise = {{ dist = "loguniform", low = 0.01, high = 0.3 }}
+[vary.load]
+family = {{ dist = "choice", values = ["exp", "step", "linear"] }}
+rho0 = {{ dist = "normal", mean = 2.0, std = 0.5, low = 0.5, high = 3.0 }}
+t0 = {{ dist = "uniform", low = 0.05, high = 0.3 }}
+[vary.p0_offset]
+x = {{ dist = "uniform", low = -0.05, high = 0.05 }}
 [[vary.fault]]
-channel = {{ dist = "choice", values = ["x", "z", "phi"] }}
+channel = {{ dist = "choice", values = ["x", "z", "phi", "theta"] }}
+kind = {{ dist = "choice", values = ["step", "ramp", "sine"] }}
 severity = {{ dist = "grid", values = [0.2, 0.6] }}
 t0 = {{ dist = "uniform", low = 0.05, high = 0.3 }}
+duration = 0.1
+amp = 0.1
+omega = 2.0
+[ppf]
+mu0 = "auto"
 """
 GRID = 'control_rate = { dist = "grid", values = [0, 100] }'
 
@@ -56,11 +69,13 @@ def _run(tmp_path_factory, name, sim="", vary="", **kw):
 @pytest.fixture(scope="module")
 def flown(tmp_path_factory):
     """{name: (results folder, summary, config path)}: the [0, 100] Hz grid and the two single-rate campaigns,
-    every run's trajectory saved (but the continuous one's)."""
+    every run's trajectory saved (but the continuous one's). A faults_mc-like distribution: it meets the
+    last-lane difference of small batches (``execute.MIN_GROUP``)."""
     every = {"n_trajectories": RUNS}
     grid = _run(tmp_path_factory, "grid", vary=GRID, **every)
     spec = campaign.load(grid[2])
-    sizes = {v: execute._chunk_fn(dataclasses.replace(spec.sim, controller="asmc", control_rate=v), frozenset(),
+    varied = execute.inputs(spec, Params.paper(), np.arange(2))[2]
+    sizes = {v: execute._chunk_fn(dataclasses.replace(spec.sim, controller="asmc", control_rate=v), varied,
                                   spec.requirements)._cache_size() for v in (0.0, 100.0)}
     return {"grid": grid, "compiles": sizes, 0.0: _run(tmp_path_factory, "c0"),
             100.0: _run(tmp_path_factory, "c100", sim="control_rate = 100", **every)}
@@ -180,7 +195,7 @@ def test_rate_group_is_the_largest_count_of_one_rate_in_a_chunk(runs, n_rates, n
     r = sample(spec, np.arange(runs))["control_rate"]
     assert np.array_equal(r, np.array([0, 1000, 500, 250, 100])[grid_index(spec, "control_rate", np.arange(runs))])
     counts = [np.unique(r[k:k + chunk], return_counts=True)[1].max() for k in range(0, runs, chunk)]
-    assert execute.rate_group(spec, chunk) == max(2, max(counts))
+    assert execute.rate_group(spec, chunk) == max(max(counts), min(execute.MIN_GROUP, chunk))
 
 
 def test_the_other_grid_leaves_keep_their_values_when_control_rate_is_added():
