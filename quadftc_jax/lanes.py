@@ -84,8 +84,10 @@ def default_lanes(backend: str) -> int:
     return best if isinstance(best, int) and best >= 0 else CPU_FALLBACK
 
 
-def calibrate(candidates=CANDIDATES, batch: int = 2048, steps: int = 200, repeats: int = 3) -> dict:
-    """Time ``rollout_batch`` (ANFTSMC + RBF observer, float32, shared paper gains, in_axes (None, 0))
+def calibrate(candidates=CANDIDATES, batch: int = 2048, steps: int = 200, repeats: int = 3,
+              controller: str = "anftsmc") -> dict:
+    """Time ``rollout_batch`` (``controller``, default ANFTSMC + RBF observer; float32, shared paper gains,
+    in_axes (None, 0))
     on ``batch`` paper runs for ``steps`` RK4 steps per lane count, on the first device; after a
     warm-up call each, ``repeats`` rounds of one timed call per lane count. Returns {"machine", "cpu", "jax", "jaxlib", "backend",
     "batch", "steps", "repeats", "steps_per_s": {lanes: {"median", "min", "max"}}, "best"} (best:
@@ -97,7 +99,7 @@ def calibrate(candidates=CANDIDATES, batch: int = 2048, steps: int = 200, repeat
     from .params import SimConfig
     from .sim import rollout_batch
 
-    cfg = SimConfig(horizon=steps * 1e-3, log_every=steps)
+    cfg = SimConfig(controller=controller, horizon=steps * 1e-3, log_every=steps)
     p, s, keys = batch_inputs(batch, "float32")
     p = jax.tree_util.tree_map(lambda x: x[0], p)
     dev = jax.devices()[0]

@@ -60,7 +60,7 @@ def test_unreadable_cache_falls_back(cache):
 
 
 def test_calibrate_on_tiny_sizes_picks_a_candidate():
-    r = lanes.calibrate(candidates=(2, 4), batch=8, steps=5, repeats=2)
+    r = lanes.calibrate(candidates=(2, 4), batch=8, steps=5, repeats=2, controller="asmc")  # asmc: quicker compile
     assert r["best"] in (2, 4)
     assert set(r["steps_per_s"]) == {"2", "4"}
     for v in r["steps_per_s"].values():
