@@ -12,14 +12,15 @@ Z95 = 1.959963984540054
 
 
 def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion k/n (NaN, NaN for n = 0)."""
+    """Wilson score interval of a binomial proportion k/n (NaN, NaN for n = 0); exactly 0 at k = 0 and 1 at
+    k = n (the closed form leaves a rounding residue there, e.g. 5.6e-17)."""
     if n == 0:
         return (math.nan, math.nan)
     p = k / n
     den = 1 + z * z / n
     mid = (p + z * z / (2 * n)) / den
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return (max(0.0, mid - half), min(1.0, mid + half))
+    return (0.0 if k == 0 else max(0.0, mid - half), 1.0 if k == n else min(1.0, mid + half))
 
 
 def clopper_pearson(k: int, n: int, level: float = 0.95) -> tuple[float, float]:

@@ -13,7 +13,7 @@ def test_wilson_interval_matches_hand_computation():
     # k = 8 of n = 10, z = 1.96: centre (0.8 + 0.1921) / 1.3842 = 0.7167, half 0.2256 -> (0.4902, 0.9433)
     lo, hi = wilson(8, 10)
     assert lo == pytest.approx(0.4902, abs=1e-4) and hi == pytest.approx(0.9433, abs=1e-4)
-    assert wilson(0, 10)[0] == 0.0 and wilson(10, 10)[1] == pytest.approx(1.0)
+    assert all(wilson(0, n)[0] == 0.0 and wilson(n, n)[1] == 1.0 for n in range(1, 400))  # exact, no residue
     assert all(math.isnan(v) for v in wilson(0, 0))
 
 
