@@ -1,13 +1,13 @@
 """Run chunks of a campaign: one jitted rollout_batch -> vmap(metrics) per (controller, chunk size).
 
-A chunk is a fixed-size block of run indices (the last one padded by repeating its final run, then
-trimmed), so every chunk of a campaign hits the same compiled function. A campaign that varies
+A chunk is a fixed-size block of run indices, flown as ``flown_batch(chunk)`` runs (padded by repeating
+its final run, then trimmed), so every chunk of a campaign hits the same compiled function. A campaign that varies
 ``control_rate`` flies each chunk's runs of one rate together under that rate's program, padded the same
 way to one group size per campaign (``rate_group``). Two executors:
 
 - ``local``: one worker thread per local XLA device (``--devices N`` host devices on a CPU), each
   pulling whole chunks from a queue and running them on its device. Results do not depend on
-  which device ran a chunk or how many there are (tests/campaign/test_determinism.py).
+  which device ran a chunk or how many there are (tests/campaign/test_run.py).
 - ``ray``: each chunk is a Ray task running the same function in a worker process, on a
   token-authenticated cluster (``ray_cluster.connect``).
 """
