@@ -176,7 +176,8 @@ def cmd_simulate(args) -> int:
                               ("log_every", args.log_every), ("sign", args.sign), ("plant", args.plant),
                               ("observer_model", args.observer_model), ("estimator", args.estimator),
                               ("monitor", args.monitor), ("tsekf_model", args.tsekf_model),
-                              ("actuators", args.actuators), ("control_rate", args.control_rate)) if v is not None}
+                              ("actuators", args.actuators), ("control_rate", args.control_rate),
+                              ("observer_rate", args.observer_rate)) if v is not None}
     if args.float64:
         over["dtype"] = "float64"
     if args.motor_lag:
@@ -373,6 +374,9 @@ def _simulate_args(s) -> None:
     s.add_argument("--control-rate", type=float, dest="control_rate", metavar="HZ",
                    help="sampled-data loop: controller and its states update at this rate [Hz], commands held "
                         "(default: 0, continuous)")
+    s.add_argument("--observer-rate", type=float, dest="observer_rate", metavar="HZ",
+                   help="with --control-rate: the RBF observer's own update rate [Hz], a whole multiple of it "
+                        "(default: 0, at the control rate)")
     s.add_argument("--float64", action="store_true", help="float64 instead of float32")
     s.add_argument("--gains", metavar="FILE",
                    help="gains file (TOML [group] tables, as written by `quadftc tune`) over the config's")

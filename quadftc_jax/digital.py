@@ -8,7 +8,10 @@ Discretisation of the controller's own states over T, from the sample at t_n:
                    Phi, Gamma of the linear second-order filter (a 2x2 matrix exponential, once on the host);
   adaptive laws    forward Euler, a <- a + T a-dot (ANFTSMC m-hat, J-hat, T-hat with their projection;
                    ASMC k-hat);
-  RBF observer     forward Euler on its (12, 6) state, driven by the sent (U_z, U_R) at t_n.
+  RBF observer     forward Euler on its (12, 6) state, driven by the sent (U_z, U_R) at t_n; with
+                   ``observer_rate`` (a whole multiple of the control rate) it updates on its own, faster
+                   clock instead: forward Euler every observer period on the state sampled then, driven by
+                   the held commands (an IMU-rate estimator beside a slower control loop).
 The TSEKF (a step-rate filter) is refused here (``params.validate_config``). Logging: every log_every steps
 as in the continuous loop, with log_every a multiple of k (samples at control instants) or a divisor of k
 (samples inside a period: the plant's state, time signals and the held commands).
@@ -21,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.linalg
 
-from .closed_loop import State, actuate, controller_part, nominal_of, plant_part
+from .closed_loop import State, actuate, controller_part, estimators, nominal_of, plant_part
 from .params import Params, SimConfig
 from .scenarios import Scenario
 from .sim import _to_batch, initial_carry, rk4_step, run_ok, step_inputs
@@ -50,14 +53,18 @@ def _pick(exo, j):
 def period_parts(params: Params, scen: Scenario, seed, cfg: SimConfig):
     """(control, plant_step, record) of the sampled-data loop, leaves batch-last as in ``sim.step_fn``:
 
-    control((State, alive), i) -> ((State with the controller's states one period on, alive), Sent, Record
-    at step i); plant_step((State, alive), sent, i) -> (State, alive) one RK4 step on; record(rec, State, sent,
-    i) -> the held Record with the plant's state and time signals of step i."""
+    control((State, alive), i) -> ((State with the controller's states one period on, alive), held, Record
+    at step i), held = (Sent, the observer's m, J: None for observer_model "true"); plant_step((State, alive),
+    held, i) -> (State, alive) one RK4 step on (after the observer's own update at its instants, with
+    ``observer_rate``); record(rec, State, Sent, i) -> the held Record with the plant's state and time signals
+    of step i."""
     dtype = cfg.jnp_dtype
     nom = nominal_of(params, scen)
     dt = jnp.asarray(cfg.dt, dtype)
     T = cfg.control_period * cfg.dt
     Phi, Gamma = (np.asarray(a, cfg.dtype) for a in filter_zoh(cfg.filter_wn, cfg.filter_zeta, T))
+    fast = cfg.observer_period != cfg.control_period  # the observer on its own clock (``observer_step``)
+    observer = next((E for E in estimators(cfg).values() if E.rhs is not None), None)
 
     def control(carry, i):
         state, alive = carry
@@ -65,23 +72,42 @@ def period_parts(params: Params, scen: Scenario, seed, cfg: SimConfig):
         sent, _, rates, rec = controller_part(state, _pick(exo, 0), d, params, scen, nom, cfg)
         euler = lambda x, x_dot: None if x is None else x + jnp.asarray(T, dtype) * x_dot
         new = state._replace(filt=_filter_update(state.filt, rec.att_des, Phi, Gamma),
-                             adapt=euler(state.adapt, rates.adapt), obs=euler(state.obs, rates.obs))
+                             adapt=euler(state.adapt, rates.adapt), obs=state.obs if fast else euler(state.obs, rates.obs))
         keep = alive & run_ok(new, alive.ndim)
         new = jax.tree_util.tree_map(lambda a, b: jnp.where(keep, a, b), new, state)
-        return (new, keep), sent, rec._replace(alive=alive)
+        m_o, J_o = (None, None) if cfg.observer_model == "true" else (rec.m_hat[2], rec.J_hat)  # held, as sent
+        return (new, keep), (sent, m_o, J_o), rec._replace(alive=alive)
 
-    def plant_step(carry, sent, i):
+    def observer_step(state, held, e, i):
+        """The observer's forward-Euler update on the state sampled at step i, every observer period."""
+        sent, m_o, J_o = held
+        x = state.plant
+        X2 = jnp.concatenate([x[3:6], x[9:12]])
+        a = actuate(x[6:9], sent.Uz, sent.U_R, sent.U, state.motor, e, params.actuators, cfg)
+        U6 = jnp.concatenate([a.force_est, a.torque_est])
+        m_o, J_o = (e.m, e.J) if m_o is None else (m_o, J_o)
+        obs = state.obs
+        rate = observer.rhs(obs, X2, U6, m_o, J_o, params, observer.read(obs, X2, params))
+        new = obs + jnp.asarray(cfg.observer_period * cfg.dt, dtype) * rate
+        j = cfg.observer_period
+        return state._replace(obs=new if j == 1 else jnp.where(i % j == 0, new, obs))
+
+    def plant_step(carry, held, i):
         state, alive = carry
+        sent = held[0]
         exo, d = step_inputs(params, scen, seed, i, cfg)
+        if fast:
+            state = observer_step(state, held, _pick(exo, 0), i)
 
         def f(x, e):
             a = actuate(x[0][6:9], sent.Uz, sent.U_R, sent.U, x[1], e, params.actuators, cfg)
             return plant_part(x[0], x[1], a, e, d, params, cfg), None
 
         (plant, motor), _ = rk4_step(f, (state.plant, state.motor), dt, _pick(exo, 0), _pick(exo, 1), _pick(exo, 2))
-        keep = alive & run_ok(State(plant, None, None, None, motor=motor), alive.ndim)
+        keep = alive & run_ok(State(plant, None, None, state.obs if fast else None, motor=motor), alive.ndim)
         keep_ = lambda a, b: None if a is None else jnp.where(keep, a, b)
-        return state._replace(plant=keep_(plant, state.plant), motor=keep_(motor, state.motor)), keep
+        return state._replace(plant=keep_(plant, state.plant), motor=keep_(motor, state.motor),
+                              obs=keep_(state.obs, carry[0].obs) if fast else state.obs), keep
 
     def record(rec, carry, sent, i):
         state, alive = carry
@@ -106,21 +132,21 @@ def rollout_seeded(params: Params, scen: Scenario, seed, cfg: SimConfig):
     control, plant_step, record = period_parts(params, scen, seed, cfg)
     full = _to_batch(seed)
 
-    def steps(carry, sent, i0, n):  # n plant steps from step i0
+    def steps(carry, held, i0, n):  # n plant steps from step i0
         if n == 1:
-            return plant_step(carry, sent, i0)
-        return jax.lax.scan(lambda c, j: (plant_step(c, sent, i0 + j), None), carry, jnp.arange(n))[0]
+            return plant_step(carry, held, i0)
+        return jax.lax.scan(lambda c, j: (plant_step(c, held, i0 + j), None), carry, jnp.arange(n))[0]
 
     def period(carry, i0):  # one control period from step i0: (carry, Record at the control instant)
-        carry, sent, rec = control(carry, i0)
-        return steps(carry, sent, i0, k), rec
+        carry, held, rec = control(carry, i0)
+        return steps(carry, held, i0, k), rec
 
     def period_logged(carry, i0):  # one period logged every n_log steps: (carry, Records (k / n_log, ...))
-        carry, sent, rec = control(carry, i0)
+        carry, held, rec = control(carry, i0)
 
         def sub(c, j):
             i = i0 + j * n_log
-            return steps(c, sent, i, n_log), record(rec, c, sent, i)
+            return steps(c, held, i, n_log), record(rec, c, held[0], i)
 
         return jax.lax.scan(sub, carry, jnp.arange(k // n_log))
 

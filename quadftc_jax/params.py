@@ -234,6 +234,8 @@ class SimConfig:
     dtype: str = static("float32")  # "float32" | "float64"
     control_rate: float = static(0.0)  # [Hz] sampled-data loop: controller, adaptive laws and observer update
     #                                    at this rate, commands held between updates (``digital``); 0: continuous
+    observer_rate: float = static(0.0)  # [Hz] sampled-data loop: the RBF observer's own update rate (an
+    #                                     IMU-rate estimator), a whole multiple of control_rate; 0: control_rate
 
     @property
     def n_steps(self) -> int:
@@ -243,6 +245,11 @@ class SimConfig:
     def control_period(self) -> int:
         """RK4 steps per control period (1 for the continuous loop)."""
         return round(1.0 / (self.control_rate * self.dt)) if self.control_rate else 1
+
+    @property
+    def observer_period(self) -> int:
+        """RK4 steps per observer update in the sampled-data loop (the control period unless observer_rate)."""
+        return round(1.0 / (self.observer_rate * self.dt)) if self.observer_rate else self.control_period
 
     @property
     def n_records(self) -> int:
@@ -294,6 +301,9 @@ def validate_config(cfg: SimConfig) -> None:
         raise ValueError("config.motor_lag = True needs config.actuators = 'motors'")
     if cfg.control_rate:
         _check_digital(cfg, uses_kf)
+    elif cfg.observer_rate:
+        raise ValueError(f"config.observer_rate = {cfg.observer_rate!r} needs config.control_rate (the continuous "
+                         "loop integrates the observer with the plant)")
 
 
 def _check_digital(cfg: SimConfig, uses_kf: bool) -> None:
@@ -315,6 +325,25 @@ def _check_digital(cfg: SimConfig, uses_kf: bool) -> None:
     if uses_kf:
         raise ValueError("config.control_rate: the TSEKF is a step-rate filter; the sampled-data loop runs "
                          "estimator 'rbf' or 'none' and monitor 'rbf' or 'none'")
+    if cfg.observer_rate:
+        _check_observer_rate(cfg, rate, k)
+
+
+def _check_observer_rate(cfg: SimConfig, rate: float, k: int) -> None:
+    """An observer period of a whole number j of RK4 steps dividing the control period k, and an RBF
+    observer that runs (fed to the controller or as the monitor)."""
+    f = number(cfg.observer_rate, "config.observer_rate", 0.0, lo_open=True, why="Hz; 0 = the control rate")
+    j = cfg.observer_period
+    if j < 1 or f * cfg.dt > 1.0 + 1e-9 or abs(j * f * cfg.dt - 1.0) > 1e-9:
+        raise ValueError(f"config.observer_rate = {f:g} Hz: its period must be a whole number of dt = {cfg.dt:g} s "
+                         f"steps (at most 1/dt = {1 / cfg.dt:g} Hz)")
+    if k % j:
+        raise ValueError(f"config.observer_rate = {f:g} Hz must be a whole multiple of config.control_rate = "
+                         f"{rate:g} Hz")
+    fed = registry.controller(cfg.controller).uses_estimate and cfg.estimator == "rbf"
+    if not (fed or cfg.monitor == "rbf"):
+        raise ValueError(f"config.observer_rate = {f:g} Hz: no RBF observer runs under controller "
+                         f"'{cfg.controller}' with estimator '{cfg.estimator}' and monitor '{cfg.monitor}'")
 
 
 def _check(cond, msg):

@@ -37,6 +37,33 @@ def test_refused_combinations():
     validate_config(SimConfig(horizon=1.0, log_every=5, control_rate=100.0))  # 5 divides k = 10
 
 
+@pytest.mark.parametrize("kw, field", [
+    ({"observer_rate": 2000.0}, "needs config.control_rate"),
+    ({"control_rate": 200.0, "observer_rate": 500.0}, "whole multiple of config.control_rate"),  # k 5, j 2
+    ({"control_rate": 250.0, "observer_rate": 750.0}, "whole number of dt"),
+    ({"control_rate": 500.0, "observer_rate": 2000.0}, "at most 1/dt"),
+    ({"control_rate": 500.0, "observer_rate": -1.0}, "config.observer_rate"),
+    ({"control_rate": 500.0, "observer_rate": 1000.0, "controller": "asmc"}, "no RBF observer runs"),
+    ({"control_rate": 500.0, "observer_rate": 1000.0, "estimator": "none"}, "no RBF observer runs")])
+def test_refused_observer_rates(kw, field):
+    with pytest.raises(ValueError, match=field):
+        validate_config(SimConfig(horizon=1.0, log_every=20, **kw))
+
+
+def test_observer_on_its_own_clock():
+    """observer_rate = control_rate is the default sampled loop bit for bit; a 2 kHz observer beside a 1 kHz
+    controller (dt = 0.5 ms) is another loop, within 0.03 m of the continuous one over 0.3 s of the paper
+    run (over the 25 s mission it is what keeps ANFTSMC flying at 1 kHz: README, control_rate)."""
+    cfg = SimConfig(horizon=0.3, dt=5e-4, log_every=20, control_rate=1000.0)
+    base, same, fast = (sim.simulate(paper(), config=dataclasses.replace(cfg, observer_rate=f))
+                        for f in (0.0, 1000.0, 2000.0))
+    for name in base._fields:
+        assert np.array_equal(getattr(base, name), getattr(same, name)), name
+    c = sim.simulate(paper(), config=dataclasses.replace(cfg, control_rate=0.0))
+    assert fast.alive.all() and 0 < np.abs(fast.pos - c.pos).max() < 0.03
+    assert np.abs(fast.sigma_hat - base.sigma_hat).max() > 0
+
+
 def test_filter_zoh_is_exact():
     """Phi, Gamma against a fine RK4 integration of the filter with a constant target."""
     wn, zeta, T, u = 40.0, 1.0, 0.01, 0.3
