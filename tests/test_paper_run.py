@@ -1,11 +1,16 @@
-"""The one full 25 s paper run, through `quadftc reproduce` (marked slow; part of the default suite)."""
+"""The one full 25 s paper run, through `quadftc reproduce` (marked slow; part of the default suite), and
+beside it the same mission flown by a flight computer (the sampled-data loop)."""
 
 import json
 
 import numpy as np
 import pytest
 
+from quadftc_jax import metrics
 from quadftc_jax.cli import main
+from quadftc_jax.params import Params, SimConfig
+from quadftc_jax.scenarios import paper
+from quadftc_jax.sim import simulate
 
 
 @pytest.mark.slow
@@ -34,3 +39,16 @@ def test_reproduce_paper_run(tmp_path):
     assert rows["tsekf_bias"]["verdict"] in ("reproduced", "partly") and "TSEKF" in rows["tsekf_bias"]["measured"]
     assert min(a["monitor_est_err"][i] for i in (1, 3, 4)) > max(a["fault_est_err"][i] for i in (1, 3, 4))
     assert "sigma_mon" in tr.files and np.any(tr["sigma_mon"] != 1.0)
+    # The firmware's rates: the controller at 1 kHz with its commands held, the RBF observer at 2 kHz (dt 0.5 ms).
+    # Tolerances against the continuous loop: RMS within 25 %, every settling time within 0.5 s, the funnel kept
+    # (ratio < 1, within 0.05), fault-estimation error within 0.02 per channel. (Measured: RMS 0.0151 against
+    # 0.0155 m; with the observer at 1 kHz the run diverges at 10.3 s: README, control_rate.)
+    cfg = SimConfig(horizon=25.0, dt=5e-4, log_every=2, control_rate=1000.0, observer_rate=2000.0)
+    rec = simulate(paper(), Params.paper(), cfg)
+    d = metrics.run_metrics(rec, paper(), Params.paper().ppf, cfg)
+    assert rec.alive.all()
+    assert abs(np.linalg.norm(d.rms_pos) - np.linalg.norm(a["rms_pos"])) < 0.25 * np.linalg.norm(a["rms_pos"])
+    assert np.all(np.abs(np.asarray(d.settle_pos) - np.asarray(a["settle_pos"], float)) < 0.5)
+    assert max(d.ppf_ratio) < 1.0 and abs(max(d.ppf_ratio) - max(a["ppf_ratio"])) < 0.05
+    est_c, est_d = np.asarray(a["fault_est_err"], float), np.asarray(d.fault_est_err, float)  # NaN: no fault
+    assert np.array_equal(np.isnan(est_c), np.isnan(est_d)) and np.nanmax(np.abs(est_d - est_c)) < 0.02
