@@ -86,10 +86,9 @@ def period_parts(params: Params, scen: Scenario, seed, cfg: SimConfig):
         a = actuate(x[6:9], sent.Uz, sent.U_R, sent.U, state.motor, e, params.actuators, cfg)
         U6 = jnp.concatenate([a.force_est, a.torque_est])
         m_o, J_o = (e.m, e.J) if m_o is None else (m_o, J_o)
-        obs = state.obs
+        obs, j = state.obs, cfg.observer_period
         rate = observer.rhs(obs, X2, U6, m_o, J_o, params, observer.read(obs, X2, params))
-        new = obs + jnp.asarray(cfg.observer_period * cfg.dt, dtype) * rate
-        j = cfg.observer_period
+        new = obs + jnp.asarray(j * cfg.dt, dtype) * rate
         return state._replace(obs=new if j == 1 else jnp.where(i % j == 0, new, obs))
 
     def plant_step(carry, held, i):

@@ -33,6 +33,7 @@ from .sampling import build, run_keys, sample
 from .spec import CampaignSpec, from_dict
 
 MARGINS = "margins"  # chunk-file key of the (B, n) requirement margins
+RATE = "control_rate"  # the vary quantity flown as SimConfig.control_rate (one compiled program per value)
 VECTOR = 16  # runs: a compiled batch is a whole number of 16-run vectors (see ``flown_batch``)
 
 
@@ -42,7 +43,11 @@ def flown_batch(n: int) -> int:
     last bits can differ (an ASMC run differed in U_R's 7th digit between chunks of 6 and 8); with whole
     vectors, a run's numbers do not depend on the chunk size or its place in the chunk."""
     return -(-max(n, 2) // VECTOR) * VECTOR
-RATE = "control_rate"  # the vary quantity flown as SimConfig.control_rate (one compiled program per value)
+
+
+def fastest_first(rates) -> list:
+    """The distinct control rates [Hz] of ``rates``, fastest first (0, the continuous loop, counts as infinite)."""
+    return sorted(np.unique(rates), key=lambda v: -np.inf if v == 0 else -v)
 
 
 def param_axes(varied: frozenset) -> Params:

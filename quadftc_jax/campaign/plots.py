@@ -12,7 +12,7 @@ import numpy as np
 from ..limits import ConfigError
 from ..plots import COLORS, NAMES, _legend, _save, plt
 from ..requirements import DEFAULTS
-from .execute import RATE
+from .execute import RATE, fastest_first
 from .labels import label
 from .results import read_manifest, read_runs_csv
 from .stats import wilson
@@ -35,7 +35,7 @@ def _groups(x: np.ndarray, q: str = ""):
     grid or choice quantity, else N_BINS quantile bins; control rates as categories, fastest (0: the
     continuous loop) first."""
     if q == RATE:
-        levels = sorted(np.unique(x), key=lambda v: -np.inf if v == 0 else -v)
+        levels = fastest_first(x)
         return [x == v for v in levels], np.arange(len(levels)), [f"{v:g}" for v in levels]
     if x.dtype.kind in "UO":
         levels = sorted(set(x))

@@ -26,7 +26,7 @@ import numpy as np
 from ..limits import ConfigError
 from ..metrics import EVENT_LABELS, json_ready
 from ..model.faults import CHANNELS
-from .execute import MARGINS, RATE
+from .execute import MARGINS, RATE, fastest_first
 from .spec import AXES, CampaignSpec
 from .stats import mcnemar, rate
 
@@ -283,7 +283,7 @@ def by_control_rate(cols: dict, sel: np.ndarray) -> dict:
     every slower rate fails too: the per-rate rates say that."""
     rates = np.asarray(cols[RATE], np.float64)[sel]
     ok = cols["success"][sel].astype(bool)
-    order = sorted(np.unique(rates), key=lambda v: -np.inf if v == 0 else -v)
+    order = fastest_first(rates)
     per = {f"{v:g}": rate(ok[rates == v]) for v in order}
     first = next((float(v) for v in order if per[f"{v:g}"]["rate"] < 1), None)
     return {"success_by_control_rate": per, "first_failing_rate": first}
