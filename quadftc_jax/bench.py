@@ -214,7 +214,7 @@ def step_cost(controller: str = "anftsmc", lanes: int = 128) -> dict:
     cfg = sim.SimConfig(controller=controller, horizon=1e-3, log_every=1)
     p = jax.tree_util.tree_map(lambda a: a[0][..., None], p)  # shared by the runs, as in ``bench_jax``
     s, seed = _batch_last((s, jax.vmap(sim.noise_seed)(keys)))
-    one_step = lambda p, s, seed, carry, i: sim.step_fn(p, s, seed, cfg)(carry, i)[0]
+    one_step = lambda p, s, seed, carry, i: sim.step_fn(p, s, seed, cfg)[0](carry, i)[0]
     carry = jax.eval_shape(lambda: sim.initial_carry(p, s, seed, cfg))  # shapes only
     # inputs as arguments (closed-over constants get folded at compile time); LLVM at -O0: the HLO
     # passes, and so the counts, are the same, and the compile is faster (2.2 s against 3.7 s)
@@ -260,7 +260,7 @@ def gradient(runs: int, horizon: float, remat: bool, dtype: str = "float32", max
     def shard_grad(gains, params, scen, keys):  # batch-first shard of the runs
         def loss(gains):
             pl, sl, seed = _batch_last((replace(params, nftsm=gains), scen, jax.vmap(sim.noise_seed)(keys)))
-            loop_step = sim.step_fn(pl, sl, seed, cfg)
+            loop_step = sim.step_fn(pl, sl, seed, cfg)[0]
 
             def step(carry, i):
                 loop, acc = carry

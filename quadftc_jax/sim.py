@@ -74,25 +74,31 @@ def step_inputs(params: Params, scen: Scenario, seed, i, cfg: SimConfig):
 
 
 def step_fn(params: Params, scen: Scenario, seed, cfg: SimConfig):
-    """The closed loop's RK4 step as a scan body: ((State, alive), i) -> ((State, alive), Record at
-    the step's start). Leaves of params / scen / seed per-run, batch axes last (see ``_rollout_seeded``);
-    a step that makes the state non-finite or larger than DIVERGED is undone and alive turns False."""
+    """The closed loop's RK4 step as scan bodies: (``step``: ((State, alive), i) -> ((State, alive),
+    Record at the step's start), ``record``: ((State, alive), i) -> that Record alone, without the step).
+    Leaves of params / scen / seed per-run, batch axes last (see ``_rollout_seeded``); a step that makes
+    the state non-finite or larger than DIVERGED is undone and alive turns False."""
     dtype = cfg.jnp_dtype
     nom = nominal_of(params, scen)
     dt = jnp.asarray(cfg.dt, dtype)
 
     discrete = {n: E for n, E in estimators(cfg).items() if E.rhs is None}
 
-    def step(carry, i):
-        state, alive = carry
+    def stage_one(state, i):
+        """(f, the continuous state, stage instants, discrete updates) of step i; a discrete estimator
+        runs at the step rate: update, hold its output over the step, predict after it."""
         exo, d = step_inputs(params, scen, seed, i, cfg)
         pick = lambda j: jax.tree_util.tree_map(lambda a: a[j], exo)
-        # a discrete estimator runs at the step rate: update, hold its output over the step, predict
         upd = {n: E.update(getattr(state, E.slot), state.plant, seed, i, params, scen) for n, E in discrete.items()}
         held = {n: E.read(upd[n][0], None, params) for n, E in discrete.items()}
         f = lambda s, e: derivative(s, e, d, params, scen, nom, cfg, held)
         cont = state._replace(**{E.slot: None for E in discrete.values()})
         cont = cont._replace(u_int=jnp.zeros_like(state.u_int) if discrete else None)
+        return f, cont, pick, upd
+
+    def step(carry, i):
+        state, alive = carry
+        f, cont, pick, upd = stage_one(state, i)
         new, rec = rk4_step(f, cont, dt, pick(0), pick(1), pick(2))
         new = new._replace(**{E.slot: E.predict(*upd[n], new.u_int, pick(0), nom, params, cfg, dt)
                               for n, E in discrete.items()})
@@ -100,7 +106,12 @@ def step_fn(params: Params, scen: Scenario, seed, cfg: SimConfig):
         new = jax.tree_util.tree_map(lambda a, b: jnp.where(keep, a, b), new, state)
         return (new, keep), rec._replace(alive=alive)
 
-    return step
+    def record(carry, i):
+        state, alive = carry
+        f, cont, pick, _ = stage_one(state, i)
+        return f(cont, pick(0))[1]._replace(alive=alive)
+
+    return step, record
 
 
 def _to_batch(seed):
@@ -128,18 +139,22 @@ def _rollout_seeded(params: Params, scen: Scenario, seed, cfg: SimConfig):
         from .digital import rollout_seeded  # (digital builds on this module)
         return rollout_seeded(params, scen, seed, cfg)
     k = cfg.log_every
-    step = step_fn(params, scen, seed, cfg)
+    step, record = step_fn(params, scen, seed, cfg)
     if cfg.remat == "step":
         step = jax.checkpoint(step)
     full = _to_batch(seed)
 
     def block(carry, b):
+        """log_every steps from step b * k, and the Record at their start. With k > 1 the Record comes
+        from its own stage-one evaluation, so the step is compiled once, not twice (with and without
+        the Record): half the compile time, for one derivative evaluation in 4 k more."""
         i0 = b * k
-        carry, rec = step(carry, i0)
-        rec = jax.tree_util.tree_map(full, rec)  # fields from shared params alone (e.g. mu) have lane axis 1
-        if k > 1:
-            carry, _ = jax.lax.scan(lambda c, j: (step(c, i0 + j)[0], None), carry, jnp.arange(1, k))
-        return carry, rec
+        if k == 1:
+            carry, rec = step(carry, i0)
+        else:
+            rec = record(carry, i0)
+            carry, _ = jax.lax.scan(lambda c, j: (step(c, i0 + j)[0], None), carry, jnp.arange(k))
+        return carry, jax.tree_util.tree_map(full, rec)  # fields from shared params alone (e.g. mu) have lane axis 1
 
     if cfg.remat == "block":
         block = jax.checkpoint(block)
