@@ -105,21 +105,22 @@ def test_smooth_margins_tend_to_the_exact_ones_from_below():
 def test_the_smooth_margin_has_a_finite_gradient_on_a_paper_run():
     """d(smooth smallest margin)/d(gains) through a short paper run (ASMC, tanh sign, 0.6 s, 5 ms steps: the
     margins do not depend on the controller; the tuner's and the search's own tests cover the ANFTSMC and
-    observer paths), and d/d(logged signals)."""
-    cfg = SimConfig(controller="asmc", horizon=0.6, dt=0.005, log_every=2, estimator="none")
+    observer paths), and d/d(logged signals). Every step logged: with log_every > 1 the step is traced twice
+    (the logged one and the inner scan), which doubles the gradient's compile."""
+    cfg = SimConfig(controller="asmc", horizon=0.6, dt=0.005, log_every=1, estimator="none")
     scen = cast_floats(scenarios.paper(), jnp.float32)
     params = cast_floats(Params.paper(), jnp.float32)
     reqs = build({"tracking": {"settle": 0.3}, "attitude": {"settle": 0.3}})
     smooth = lambda rec, p: margins(rec, scen, p.ppf, p.actuators, cfg.horizon, reqs, temp=0.02).min
+    sig = ("e_pos", "e_att", "att", "f_cmd")
 
     def loss(gains):
         p = dataclasses.replace(params, asmc=gains)
-        return smooth(rollout(p, scen, jax.random.key(0), cfg)[0], p)
+        rec = rollout(p, scen, jax.random.key(0), cfg)[0]
+        return smooth(rec, p), rec
 
-    val, g = jax.jit(jax.value_and_grad(loss))(params.asmc)
-    rec = rollout(params, scen, jax.random.key(0), cfg)[0]
-    sig = ("e_pos", "e_att", "att", "f_cmd")
-    g_rec = jax.grad(lambda xs: smooth(rec._replace(**dict(zip(sig, xs, strict=True))), params))(
+    (val, rec), g = jax.jit(jax.value_and_grad(loss, has_aux=True))(params.asmc)  # rec: the run at the paper gains
+    g_rec = jax.jit(jax.grad(lambda xs: smooth(rec._replace(**dict(zip(sig, xs, strict=True))), params)))(
         tuple(getattr(rec, k) for k in sig))
     for tree in (g, g_rec):
         leaves = [np.asarray(x) for x in jax.tree_util.tree_leaves(tree) if np.issubdtype(np.asarray(x).dtype, np.floating)]
