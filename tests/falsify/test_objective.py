@@ -13,12 +13,14 @@ from quadftc_jax.model.faults import KINDS
 from quadftc_jax.params import Params
 from quadftc_jax.requirements import BIG
 
+_jit_runs_of = jax.jit(O.runs_of, static_argnums=(5,))  # one compile per case, not one per primitive op
+
 
 def _runs_of(box, z, arms, sm, dtype=jnp.float64):
     with jax.enable_x64(True):
         lay = O.device_layout(O.layout(box, arms, Params.paper()), dtype)
-        s, p = O.runs_of(jnp.asarray(z, dtype), lay, jnp.asarray(box.lo, dtype), jnp.asarray(box.hi, dtype),
-                         jnp.asarray(box.log), sm)
+        s, p = _jit_runs_of(jnp.asarray(z, dtype), lay, jnp.asarray(box.lo, dtype), jnp.asarray(box.hi, dtype),
+                            jnp.asarray(box.log), sm)
         return jax.tree_util.tree_map(np.asarray, (s, p))
 
 
