@@ -1,5 +1,7 @@
 """One small synthetic search, flown once per session: ASMC, 1 s, a z-channel step fault whose severity is
-the only continuous quantity (the worst case is the top of its range: a weaker z channel loses more altitude)."""
+the only continuous quantity (the worst case is the top of its range: a weaker z channel loses more altitude).
+Every step logged: with log_every > 1 the step is traced twice (the logged one and the inner scan), which
+nearly doubles the compile of the surrogate's gradient (54.7 -> 30.8 CPU-s) and of the exact runs."""
 
 import pytest
 
@@ -14,7 +16,7 @@ controllers = ["asmc"]
 [sim]
 horizon = 1.0
 dt = 0.005
-log_every = 4
+log_every = 1
 [vary]
 noise = 0.05
 [[vary.fault]]
