@@ -2,6 +2,7 @@
 targets), whether each controller has a violation in the box, and the fault-tolerance envelope.
 
     python benchmarks/bench_falsify.py [--config sweeps/faults_mc.toml] [--budget 1024] [--starts 4] [--lr 0.1]
+                                       [--dt 0.005] [--screen 0.1]
                                        [--asmc-budget 256] [--envelope-budget 32] [--levels 3] [--no-envelope]
 
 1. ``quadftc falsify CONFIG --controller anftsmc`` with all three methods at ``--budget`` runs each: the runs
@@ -27,6 +28,8 @@ def main() -> None:
     ap.add_argument("--budget", type=int, default=1024)
     ap.add_argument("--starts", type=int, default=4)
     ap.add_argument("--lr", type=float, default=0.1)
+    ap.add_argument("--dt", type=float, default=0.0, help="surrogate RK4 step of the gradient [s] (0: the campaign's)")
+    ap.add_argument("--screen", type=float, default=0.1, help="share of the budget the gradient screens uniformly")
     ap.add_argument("--asmc-budget", type=int, default=256)
     ap.add_argument("--envelope-budget", type=int, default=32)
     ap.add_argument("--levels", type=int, default=3)
@@ -48,7 +51,8 @@ def main() -> None:
            "jaxlib": jaxlib.__version__, "args": vars(a)}
     t0 = time.perf_counter()
     rep = run.search(a.config, os.path.join(root, "anftsmc"), controller="anftsmc",
-                     flags={"budget": a.budget, "starts": a.starts, "lr": a.lr})
+                     flags={"budget": a.budget, "starts": a.starts, "lr": a.lr, "dt": a.dt,
+                            "screen": a.screen})
     c = rep["controllers"]["anftsmc"]
     res["anftsmc"] = {"wall_s": time.perf_counter() - t0, "targets": c["targets"], "worst": c["worst"],
                       "violation_found": c["violation_found"],

@@ -112,6 +112,9 @@ def markdown(rep: dict) -> str:
         w = cr["worst"]
         verdict = "a violation" if w["objective"] <= 0 else "no violation found"
         again = f" re-simulated: {w['reproduced']:.4g}" if "reproduced" in w else ""
+        if w.get("fragile"):
+            again += (" (**fragile**: `quadftc simulate`'s single-run program gives another margin than the batched "
+                      "program that scored it, so float32 rounding decides this run's outcome)")
         lines += ["", f"Worst run ({verdict}, by {w['method']}): margin {w['objective']:.4g}; `{w['counterexample']}`"
                   + again, "", "| quantity | value |", "|---|---|"]
         lines += [f"| {k} | {v if isinstance(v, str) else f'{v:.6g}'} |" for k, v in w["point"].items()]

@@ -3,6 +3,7 @@ run as a simulate config (re-simulated), the distinct failures and the report.""
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import time
@@ -55,6 +56,13 @@ def write_point(path: str, box: Box, params: Params, controller: str, seed: int,
     return {"objective": obj, "method": method, "arm": box.arm_label(arm), "point": box.point(z, arm)}
 
 
+def fragile(searched: float, reproduced: float) -> bool:
+    """True when ``quadftc simulate``'s single-run program gives the worst run another margin than the
+    campaign's batched program that scored it (beyond 1e-3, absolute and relative): float32 rounding
+    differences between the two programs then decide the run's outcome (e.g. whether it diverges)."""
+    return not math.isclose(searched, reproduced, rel_tol=1e-3, abs_tol=1e-3)
+
+
 def search(config_path: str, out: str, *, controller: str | None = None, flags: dict | None = None,
            resume: bool = False, stream=sys.stdout) -> dict:
     """Run the falsification of ``config_path`` into ``out``; returns report.json's content."""
@@ -84,6 +92,7 @@ def search(config_path: str, out: str, *, controller: str | None = None, flags: 
             again = resimulate(path, reqs)
             vals = np.array([[np.nan if v is None else v for v in again["margins"].values()]])
             worst["reproduced"] = float(select(vals, reqs.names, opts.requirement)[0])
+            worst["fragile"] = fragile(worst["objective"], worst["reproduced"])
         fails = []
         for k, cand in enumerate(report.distinct_failures(cands, opts.top_k, opts.dedup)):
             p = os.path.join(cdir, "failures", f"failure_{k + 1:02d}.toml")

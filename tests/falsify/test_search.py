@@ -13,6 +13,7 @@ from quadftc_jax.config import load_toml
 from quadftc_jax.falsify import folder, methods, options, run
 from quadftc_jax.falsify.box import from_spec
 from quadftc_jax.falsify.objective import Evaluator
+from quadftc_jax.falsify.run import fragile
 from quadftc_jax.limits import ConfigError
 from quadftc_jax.params import Params
 from quadftc_jax.requirements import run_margins
@@ -49,7 +50,14 @@ def test_counterexample_reproduces_its_margin_through_simulate(searched):
     assert (cfg.controller, cfg.sign, cfg.dt, seed) == ("asmc", "tanh", 0.005, 0)
     again = run_margins(simulate(scen, params, cfg, key=seed), scen, params, cfg)
     assert again["margins"]["altitude_loss"] == pytest.approx(w["objective"], abs=1e-3)
-    assert w["reproduced"] == pytest.approx(w["objective"], abs=1e-3)
+    assert w["reproduced"] == pytest.approx(w["objective"], abs=1e-3) and w["fragile"] is False
+
+
+def test_a_worst_run_is_fragile_when_the_two_programs_disagree():
+    # measured on faults_mc (benchmarks/bench_falsify.py --dt 0.005): batched -16.53 (diverged at 9.26 s),
+    # simulate's single-run program -6.30 (float32 and float64 alike)
+    assert fragile(-16.52695, -6.304) and fragile(0.5, 0.49) and fragile(-0.0005, 0.0012)
+    assert not fragile(-15.78896, -15.78896) and not fragile(-8.2, -8.2004) and not fragile(0.0, 0.0009)
 
 
 def test_report_files_curves_and_distinct_failures(searched):
