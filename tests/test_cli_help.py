@@ -21,10 +21,12 @@ COMMANDS = ["", "reproduce", "simulate", "campaign", "plot", "tune", "bench"]
 def test_help_is_fast_and_imports_no_jax(cmd):
     args = [sys.executable, "-X", "importtime", "-m", "quadftc_jax.cli", *cmd.split(), "--help"]
     walls = []
-    for _ in range(3):  # the best of 3: the machine may be busy
+    for _ in range(3):  # the best of 3: the machine may be busy (a fast run ends the tries)
         t0 = time.perf_counter()
         p = subprocess.run(args, capture_output=True, text=True, check=True)
         walls.append(time.perf_counter() - t0)
+        if walls[-1] < 1.0:
+            break
     imported = {line.rsplit("|", 1)[1].strip() for line in p.stderr.splitlines() if line.startswith("import time:")}
     assert not {m for m in imported if m.split(".")[0] in ("jax", "jaxlib", "matplotlib", "scipy")}
     assert "usage: quadftc" in p.stdout and min(walls) < 1.0, walls

@@ -248,7 +248,8 @@ def test_campaign_python_api_refuses_chunk_0_too(tmp_path):
 # -- 6. a fault onset beyond the horizon: a warning, and the run is flown ------------------------------------------
 
 def test_a_fault_after_the_horizon_is_named_in_a_warning(tmp_path, capsys):
-    cfg = toml(tmp_path, "scenario = 'nofault'\nnoise = 0.0\n[sim]\nhorizon = 0.05\n"
+    # 1 s, log_every 10, ASMC: a closed loop other tests compile too (one program per process)
+    cfg = toml(tmp_path, "scenario = 'nofault'\nnoise = 0.0\n[sim]\nhorizon = 1.0\n"
                          "[[fault]]\nchannel = 'z'\nseverity = 0.3\nt0 = 30.0\n"
                          "[[fault]]\nchannel = 'x'\nseverity = 0.3\nt0 = 0.02\n")
     assert main(["simulate", str(cfg), "--controller", "asmc", "--out", str(tmp_path / "o")]) == 0

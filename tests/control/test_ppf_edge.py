@@ -38,18 +38,20 @@ def test_value_and_slope_continuous_at_the_edge_on_both_sides():
     with x64():
         ppf, mu = _asym(), jnp.full(3, 0.4)
         z = jnp.zeros(3)
-        eta_of = lambda e: transform(ppf, e, z, mu, z, z)[0]
+        eta_h = jax.jit(lambda e: transform(ppf, e, z, mu, z, z)[:2])  # one compile each, not one per primitive
+        eta_of = lambda e: eta_h(e)[0]
+        slope = jax.jit(jax.vmap(jax.grad(lambda ei, i, e_b: eta_of(e_b.at[i].set(ei))[i]), (0, 0, None)))
         for side, kappa in ((1.0, ppf.kappa_u), (-1.0, ppf.kappa_l)):
             e_b = side * ppf.r_max * kappa * mu
             for d in (1e-7, 1e-9):
                 below, above = eta_of(e_b - side * d), eta_of(e_b + side * d)
-                np.testing.assert_allclose(above - below, 2 * d * side * transform(ppf, e_b, z, mu, z, z)[1],
+                np.testing.assert_allclose(above - below, 2 * d * side * eta_h(e_b)[1],
                                            rtol=1e-5)  # no jump in eta: the gap is the slope times 2d
-            h_in = jax.vmap(jax.grad(lambda ei, i, e_b=e_b: eta_of(e_b.at[i].set(ei))[i]))(e_b - side * 1e-6, jnp.arange(3))
-            h_out = jax.vmap(jax.grad(lambda ei, i, e_b=e_b: eta_of(e_b.at[i].set(ei))[i]))(e_b + side * 1e-6, jnp.arange(3))
+            h_in = slope(e_b - side * 1e-6, jnp.arange(3), e_b)
+            h_out = slope(e_b + side * 1e-6, jnp.arange(3), e_b)
             np.testing.assert_allclose(h_out, h_in, rtol=1e-4)  # d eta/d e continuous
             far = e_b + side * 0.3 * mu  # linear beyond: h constant, eta grows with slope h
-            np.testing.assert_allclose(transform(ppf, far, z, mu, z, z)[1], h_out, rtol=1e-12)
+            np.testing.assert_allclose(eta_h(far)[1], h_out, rtol=1e-12)
             np.testing.assert_allclose(eta_of(far) - eta_of(e_b), h_out * (far - e_b), rtol=1e-10)
 
 
@@ -66,11 +68,12 @@ def test_time_derivatives_hold_beyond_the_edge():
         mu = funnel(ppf, t)[0]
         r = path(t) / mu
         assert r[0] > ppf.kappa_u[0] and r[1] < -ppf.kappa_l[1] and r[2] > ppf.r_max[2] * ppf.kappa_u[2]
-        _eta, h, g, h_dot, gdot_rest = parts(t)
-        d = jax.jacfwd(parts)(t)
+        # one program: the parts, their time derivatives and e-ddot at t
+        (_eta, h, g, h_dot, gdot_rest), d, e_dd = jax.jit(
+            lambda s: (parts(s), jax.jacfwd(parts)(s), jax.jacfwd(jax.jacfwd(path))(s)))(t)
         np.testing.assert_allclose(d[0], h * g, rtol=1e-10)
         np.testing.assert_allclose(d[1], h_dot, rtol=1e-10)
-        np.testing.assert_allclose(d[2], jax.jacfwd(jax.jacfwd(path))(t) + gdot_rest, rtol=1e-10)
+        np.testing.assert_allclose(d[2], e_dd + gdot_rest, rtol=1e-10)
 
 
 @pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
@@ -80,11 +83,13 @@ def test_gradients_are_finite_through_the_extension(dtype):
         ppf = _asym(dtype)
         mu, md, mdd = (jnp.asarray(v, dtype) for v in (np.full(3, 0.4), np.full(3, -0.3), np.full(3, 0.2)))
         loss = lambda e, ed, m: sum(jnp.sum(o) for o in transform(ppf, e, ed, m, md, mdd))
+        grad = jax.jit(jax.grad(loss, argnums=(0, 1, 2)))  # one compile for the 7 points
+        values = jax.jit(lambda e: transform(ppf, e, jnp.zeros(3, dtype), mu, md, mdd))
         for r in (0.95, 0.999, 1.0, 1.5, 10.0, -1.0, -3.0):
             e = jnp.asarray(np.array([r * 1.5, r * 0.5, r]) * 0.4, dtype)
-            grads = jax.grad(loss, argnums=(0, 1, 2))(e, jnp.full(3, 0.2, dtype), mu)
-            assert all(bool(jnp.all(jnp.isfinite(g))) for g in grads), r
-            assert all(bool(jnp.all(jnp.isfinite(o))) for o in transform(ppf, e, jnp.zeros(3, dtype), mu, md, mdd))
+            grads = grad(e, jnp.full(3, 0.2, dtype), mu)
+            assert all(np.all(np.isfinite(np.asarray(g))) for g in grads), r
+            assert all(np.all(np.isfinite(np.asarray(o))) for o in values(e))
 
 
 def test_inside_the_edge_bit_for_bit_the_old_transform():
@@ -112,9 +117,12 @@ PAPER_4S = {"anftsmc": {"rms_pos": [0.020335223525762558, 0.0028681382536888123,
                      "settle_pos": [2.2200000286102295, 1.880000114440918, 0.0]}}
 
 
+CFG_4S = SimConfig(horizon=4.0, log_every=10)  # the program of PAPER_4S, shared by _fly (one compile)
+
+
 @pytest.mark.parametrize("controller", ["anftsmc", "asmc"])
 def test_paper_run_metrics_unchanged(controller):
-    cfg = SimConfig(controller=controller, horizon=4.0, log_every=10)
+    cfg = replace(CFG_4S, controller=controller)
     rec = simulate(scenarios.paper(), Params.paper(), cfg, key=0)
     m = metrics.run_metrics(rec, scenarios.paper(), Params.paper().ppf, cfg)
     for k, v in PAPER_4S[controller].items():
@@ -124,8 +132,7 @@ def test_paper_run_metrics_unchanged(controller):
 def _fly(x0, ppf):
     scen = replace(scenarios.paper(), p0=np.array([x0, 1.2, 0.0]))
     params = replace(Params.paper(), ppf=ppf)
-    cfg = SimConfig(horizon=1.0, log_every=10)
-    return metrics.run_metrics(simulate(scen, params, cfg, key=0), scen, ppf, cfg)
+    return metrics.run_metrics(simulate(scen, params, CFG_4S, key=0), scen, ppf, CFG_4S)
 
 
 def test_starts_near_the_funnel_edge():

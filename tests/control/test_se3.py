@@ -1,6 +1,7 @@
 """The SE(3) geometric controller (control/se3.py, docs/derivation.md §14): its geometry, hover equilibrium,
 the paper scenario's first 2 s, and its gains' validation."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -39,7 +40,9 @@ def test_hover_is_an_equilibrium_with_zero_error():
     x = jnp.zeros(12).at[2].set(1.0).at[8].set(0.5)
     state = State(x, jnp.zeros(4), None, None)
     nom = nominal_of(p, s)
-    dot, rec = derivative(state, exogenous(p, s, jnp.float32(0.0), 0.0), jnp.zeros(6), p, s, nom, cfg)
+    f = jax.jit(lambda st, p, s: derivative(st, exogenous(p, s, jnp.float32(0.0), 0.0), jnp.zeros(6), p, s,
+                                            nominal_of(p, s), cfg))  # one compile, not one per primitive
+    dot, rec = f(state, p, s)
     np.testing.assert_allclose(rec.Uz, nom.m * 9.8, rtol=1e-6)
     np.testing.assert_allclose(rec.U_R, 0.0, atol=1e-6)
     np.testing.assert_allclose(rec.S, 0.0, atol=1e-6)

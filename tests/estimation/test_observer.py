@@ -10,11 +10,16 @@ from quadftc_jax.params import ObserverParams, Vehicle
 from quadftc_jax.pytree import cast_floats
 
 
-def _run(sigma_true, T=10.0, dt=1e-3):
+def _run(sigma_true):
+    """sigma-hat (10 000, 6) over 10 s (dt 1 ms) of the open loop with the true sigma (6,); one program for any sigma."""
+    return np.asarray(_run_jit(jnp.asarray(sigma_true, jnp.float32)))
+
+
+@jax.jit
+def _run_jit(sig, T=10.0, dt=1e-3):
     veh = cast_floats(Vehicle.paper(), jnp.float32)
     op = cast_floats(ObserverParams.paper(), jnp.float32)
     m, J = 4.0, jnp.array([0.14, 0.14, 0.12])
-    sig = jnp.asarray(sigma_true, jnp.float32)
 
     def inputs(t):  # exciting (a = B U != 0) with zero-mean rates, so X2 stays near 0
         c = jnp.cos(5.0 * t)
@@ -43,8 +48,7 @@ def _run(sigma_true, T=10.0, dt=1e-3):
 
     x0 = jnp.zeros(12, jnp.float32)
     s0 = (x0, observer_init(jnp.zeros(6), jnp.float32))
-    _, sh = jax.jit(lambda s: jax.lax.scan(step, s, jnp.arange(int(T / dt))))(s0)
-    return np.asarray(sh)
+    return jax.lax.scan(step, s0, jnp.arange(int(T / dt)))[1]
 
 
 def test_observer_converges_to_constant_fault():
@@ -58,7 +62,7 @@ def test_observer_converges_to_constant_fault():
 
 
 def test_observer_no_fault_stays_at_one():
-    sh = _run(np.ones(6), T=5.0)
+    sh = _run(np.ones(6))[:5000]  # the first 5 s (the loop is causal: the 5 s run's values), on the same program
     np.testing.assert_allclose(sh[-1000:].mean(0), 1.0, atol=0.03)
 
 
@@ -69,7 +73,7 @@ def test_weight_projection_freezes_w_at_the_bound_only_when_it_grows():
     X2, U6 = jnp.full(6, 0.1), jnp.array([1.0, -2.0, 40.0, 0.3, -0.2, 0.1])
     m, J = jnp.float32(4.0), jnp.array([0.14, 0.14, 0.12])
     base = observer_init(X2, jnp.float32).at[0].add(0.05)  # X2-hat != X2: the law drives W
-    rhs = lambda obs: observer_rhs(obs, X2, U6, m, J, veh.k_drag, veh.g, op)
+    rhs = jax.jit(lambda obs: observer_rhs(obs, X2, U6, m, J, veh.k_drag, veh.g, op))  # one compile for the 3 points
     raw = rhs(base)[1:6]
     assert float(jnp.abs(raw).max()) > 0
     big = 1.01 * float(op.W_bar) / float(jnp.linalg.norm(raw))
@@ -78,7 +82,7 @@ def test_weight_projection_freezes_w_at_the_bound_only_when_it_grows():
     grow, shrink = at(big * raw), at(-big * raw)
     np.testing.assert_array_equal(np.asarray(rhs(grow)[1:6]), 0.0)
     np.testing.assert_allclose(np.asarray(rhs(shrink)[1:6]), np.asarray(raw), rtol=1e-6)
-    g = jax.grad(lambda o: jnp.sum(rhs(o) ** 2))(grow)  # the gate carries no gradient, and no NaN
+    g = jax.jit(jax.grad(lambda o: jnp.sum(rhs(o) ** 2)))(grow)  # the gate carries no gradient, and no NaN
     assert np.all(np.isfinite(np.asarray(g)))
 
 
@@ -88,7 +92,7 @@ def test_disturbance_estimate_has_a_finite_gradient_where_the_error_is_zero():
     op = cast_floats(ObserverParams.paper(), jnp.float32)
     X2 = jnp.full(6, 0.1)
     obs = observer_init(X2, jnp.float32)
-    jac = jax.jacobian(lambda x: estimates(obs, x, op)[1])(X2)
+    jac = jax.jit(jax.jacobian(lambda x: estimates(obs, x, op)[1]))(X2)
     np.testing.assert_allclose(np.asarray(jac), np.diag(np.asarray(op.D_bar * op.P / op.eps_D)), rtol=1e-6)
     off = obs.at[0].add(0.01)  # away from 0 the value is unchanged: the usual formula
     Pe = np.asarray(op.P) * 0.01

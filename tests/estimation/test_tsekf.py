@@ -38,16 +38,22 @@ def test_two_stage_equals_augmented_ekf():
         x0 = jnp.asarray(rng.normal(size=6) * 0.3)
         kf = K.tsekf_init(x0, kp, jnp.float64)
         z, P = jnp.concatenate([x0, jnp.ones(6)]), jnp.diag(jnp.concatenate([kp.p0_x, kp.p0_sigma]))
-        update, aug = jax.jit(K.update), jax.jit(_augmented_ekf_step, static_argnums=6)
-        predict = jax.jit(K.predict, static_argnums=8)
-        for _ in range(60):
-            y = jnp.asarray(rng.normal(size=6) * 0.3)
-            args = (jnp.asarray(rng.normal(size=3) * 0.2), 40.0 + rng.normal(), jnp.asarray(rng.normal(size=3)), m, J)
-            kf = update(kf, y, kp)
-            z, P, post = aug(z, P, y, args, kp, veh, dt)
+        # 60 steps of (y (6,), theta (3,), U_z, U_R (3,)), drawn in the order a step uses them
+        draws = [(rng.normal(size=6) * 0.3, rng.normal(size=3) * 0.2, 40.0 + rng.normal(), rng.normal(size=3))
+                 for _ in range(60)]
+
+        def step(carry, inputs):
+            kf, z, P = carry
+            y, theta, Uz, U_R = inputs
+            kf = K.update(kf, y, kp)
+            z, P, post = _augmented_ekf_step(z, P, y, (theta, Uz, U_R, m, J), kp, veh, dt)
             x_hat, sig = K.estimates(kf)
-            np.testing.assert_allclose(np.concatenate([x_hat, sig]), post, rtol=0, atol=1e-10)
-            kf = predict(kf, *args, veh.k_drag, veh.g, dt, kp)
+            kf = K.predict(kf, theta, Uz, U_R, m, J, veh.k_drag, veh.g, dt, kp)
+            return (kf, z, P), (jnp.concatenate([x_hat, sig]), post)
+
+        xs = tuple(jnp.asarray(np.stack(c)) for c in zip(*draws, strict=True))
+        (kf, z, P), (two_stage, augmented) = jax.jit(lambda c, xs: jax.lax.scan(step, c, xs))((kf, z, P), xs)
+        np.testing.assert_allclose(two_stage, augmented, rtol=0, atol=1e-10)  # the posterior of every step
         np.testing.assert_allclose(K.full_covariance(kf), P, rtol=1e-9, atol=1e-15)
 
 
@@ -104,7 +110,9 @@ def test_covariance_stays_spd_over_a_full_paper_run_in_float32(paper_run_f32):
         return kf, (lo, asym, K.estimates(kf)[1])
 
     X2_0 = jnp.concatenate([recs.vel[0], recs.omega[0]])
-    _, (lo, asym, sig) = jax.jit(lambda: jax.lax.scan(body, K.tsekf_init(X2_0, kp, jnp.float32), recs))()
+    # the log is an argument, not a closed-over constant: XLA would fold 25 000 records into the program
+    replay = jax.jit(lambda kf0, rs: jax.lax.scan(body, kf0, rs))
+    _, (lo, asym, sig) = replay(K.tsekf_init(X2_0, kp, jnp.float32), recs)
     assert np.all(np.asarray(lo) > 0) and np.all(np.asarray(asym) == 0.0)  # NaN (not PD) fails too
     assert np.all(np.isfinite(np.asarray(sig)))
 

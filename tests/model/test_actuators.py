@@ -10,7 +10,8 @@ from quadftc_jax.model import faults as F
 from quadftc_jax.pytree import replace
 
 AP = Params.paper().actuators
-MOTORS = SimConfig(horizon=1.0, log_every=10, actuators="motors")
+# ASMC: the motor layer's properties do not depend on the controller, and its loop compiles 2x faster
+MOTORS = SimConfig(horizon=1.0, log_every=10, controller="asmc", actuators="motors")
 
 
 def test_mixer_and_inverse_round_trip():
@@ -47,7 +48,8 @@ def test_motor_fault_with_zero_severity_is_bit_identical_to_no_fault():
 
 
 def test_saturation_bounds_hold_and_are_counted():
-    """Paper gains ask for tens of N m at take-off: the motors saturate, thrusts stay inside [0, f_max]."""
+    """The paper start (0.72 m off the helix) asks for more than the motors give at take-off (commands
+    beyond [0, f_max]): the motors saturate, thrusts stay inside [0, f_max]."""
     from quadftc_jax import run_metrics
 
     rec = simulate(scenarios.paper(), config=MOTORS)
@@ -64,7 +66,7 @@ def test_unbounded_motors_reproduce_the_virtual_model():
     p = Params.paper()
     p = replace(p, actuators=replace(p.actuators, f_min=-1e9, f_max=1e9))
     s = scenarios.paper()
-    a = simulate(s, p, SimConfig(horizon=1.0, log_every=10))
+    a = simulate(s, p, replace(MOTORS, actuators="virtual"))
     b = simulate(s, p, MOTORS)
     assert not b.sat.any() and not a.sat.any()
     np.testing.assert_allclose(b.pos, a.pos, atol=1e-4)

@@ -127,7 +127,7 @@ def test_rigid_closed_loop_and_allowed_combinations():
         if extra:  # both need thrust along r3
             with pytest.raises(ValueError, match="config.plant"):
                 validate_config(SimConfig(plant="decoupled", **extra))
-    cfg = SimConfig(horizon=1.0, dt=0.005, log_every=20)
+    cfg = SimConfig(horizon=1.0, log_every=10)  # the coupled run: the suite's common 1 s program (compiled once)
     rig = simulate(scenarios.paper(), config=replace(cfg, plant="rigid"))
     cpl = simulate(scenarios.paper(), config=cfg)
     assert rig.alive.all()
