@@ -18,15 +18,16 @@ from quadftc_jax.pytree import cast_floats, replace
 
 def test_rotation_and_attitude_error_geometry():
     th = jnp.array([0.3, -0.2, 1.1])
-    R = np.asarray(se3.rotation(th))
+    R, r3 = (np.asarray(a) for a in jax.jit(lambda t: (se3.rotation(t), thrust_axis(t)))(th))
     np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-6)
-    np.testing.assert_allclose(R[:, 2], np.asarray(thrust_axis(th)), atol=1e-6)
+    np.testing.assert_allclose(R[:, 2], r3, atol=1e-6)
     a = 0.4  # R_d = R rotated by a about body z: e_R = -sin(a) e3 (R behind R_d)
     Rz = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
-    e = np.asarray(se3.attitude_error(jnp.asarray(R @ Rz), jnp.asarray(R)))
+    e = np.asarray(jax.jit(se3.attitude_error)(jnp.asarray(R @ Rz), jnp.asarray(R)))
     np.testing.assert_allclose(e, [0, 0, -np.sin(a)], atol=1e-6)
-    Rd = np.asarray(se3.desired_rotation(jnp.array([0.0, 0.0, 39.2]), jnp.asarray(1.1)))
-    np.testing.assert_allclose(Rd, np.asarray(se3.rotation(jnp.array([0.0, 0.0, 1.1]))), atol=1e-6)
+    Rd, R_psi = jax.jit(lambda U, psi: (se3.desired_rotation(U, psi), se3.rotation(jnp.stack([0.0, 0.0, psi]))))(
+        jnp.array([0.0, 0.0, 39.2]), jnp.asarray(1.1))
+    np.testing.assert_allclose(np.asarray(Rd), np.asarray(R_psi), atol=1e-6)
 
 
 def test_hover_is_an_equilibrium_with_zero_error():

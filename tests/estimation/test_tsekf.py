@@ -132,4 +132,5 @@ def test_spd_solve_matches_numpy():
     A = rng.normal(size=(6, 6))
     S, B = A @ A.T + 0.1 * np.eye(6), rng.normal(size=(6, 4))
     with jax.enable_x64(True):
-        np.testing.assert_allclose(K.spd_solve(jnp.asarray(S), jnp.asarray(B)), np.linalg.solve(S, B), rtol=1e-10)
+        X = jax.jit(K.spd_solve)(jnp.asarray(S), jnp.asarray(B))  # one compile, not one per scalar op
+        np.testing.assert_allclose(X, np.linalg.solve(S, B), rtol=1e-10)

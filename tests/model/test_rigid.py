@@ -114,10 +114,11 @@ def test_rigid_plant_matches_quaternion_rigid_body(vehicle):
 
 def test_euler_rates_small_angle_and_gimbal_flag():
     om = jnp.array([0.3, -0.2, 0.5])
-    np.testing.assert_allclose(euler_rates(jnp.zeros(3), om), om, atol=1e-7)
-    bad = euler_rates(jnp.array([0.1, GIMBAL_LIMIT + 1e-3, 0.0]), om)
+    rates = jax.jit(euler_rates)  # one compile for both points
+    np.testing.assert_allclose(rates(jnp.zeros(3), om), om, atol=1e-7)
+    bad = rates(jnp.array([0.1, GIMBAL_LIMIT + 1e-3, 0.0]), om)
     assert np.all(np.isnan(np.asarray(bad)[[0, 2]]))
-    g = jax.grad(lambda th: euler_rates(jnp.array([0.1, th, 0.2]), om).sum())(0.3)
+    g = jax.jit(jax.grad(lambda th: euler_rates(jnp.stack([0.1, th, 0.2]), om).sum()))(0.3)
     assert np.isfinite(g)
 
 
