@@ -114,10 +114,11 @@ def test_rigid_plant_matches_quaternion_rigid_body(vehicle):
 
 def test_euler_rates_small_angle_and_gimbal_flag():
     om = jnp.array([0.3, -0.2, 0.5])
-    np.testing.assert_allclose(euler_rates(jnp.zeros(3), om), om, atol=1e-7)
-    bad = euler_rates(jnp.array([0.1, GIMBAL_LIMIT + 1e-3, 0.0]), om)
+    rates = jax.jit(euler_rates)  # one compile for both points
+    np.testing.assert_allclose(rates(jnp.zeros(3), om), om, atol=1e-7)
+    bad = rates(jnp.array([0.1, GIMBAL_LIMIT + 1e-3, 0.0]), om)
     assert np.all(np.isnan(np.asarray(bad)[[0, 2]]))
-    g = jax.grad(lambda th: euler_rates(jnp.array([0.1, th, 0.2]), om).sum())(0.3)
+    g = jax.jit(jax.grad(lambda th: euler_rates(jnp.stack([0.1, th, 0.2]), om).sum()))(0.3)
     assert np.isfinite(g)
 
 
@@ -127,7 +128,7 @@ def test_rigid_closed_loop_and_allowed_combinations():
         if extra:  # both need thrust along r3
             with pytest.raises(ValueError, match="config.plant"):
                 validate_config(SimConfig(plant="decoupled", **extra))
-    cfg = SimConfig(horizon=1.0, dt=0.005, log_every=20)
+    cfg = SimConfig(horizon=1.0, log_every=10)  # the coupled run: the suite's common 1 s program (compiled once)
     rig = simulate(scenarios.paper(), config=replace(cfg, plant="rigid"))
     cpl = simulate(scenarios.paper(), config=cfg)
     assert rig.alive.all()
