@@ -1,8 +1,8 @@
 """Worst-case search on a campaign's box: gradient vs CMA-ES vs random search at one budget (issue 14's
 targets), whether each controller has a violation in the box, and the fault-tolerance envelope.
 
-    python benchmarks/bench_falsify.py [--config sweeps/faults_mc.toml] [--budget 1024] [--starts 4] [--lr 0.1]
-                                       [--dt 0.005] [--screen 0.1]
+    python benchmarks/bench_falsify.py [--config sweeps/faults_mc.toml] [--budget 1024] [--starts K] [--lr LR]
+                                       [--dt DT] [--screen S]
                                        [--asmc-budget 256] [--envelope-budget 32] [--levels 3] [--no-envelope]
 
 1. ``quadftc falsify CONFIG --controller anftsmc`` with all three methods at ``--budget`` runs each: the runs
@@ -26,10 +26,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--config", default="sweeps/faults_mc.toml")
     ap.add_argument("--budget", type=int, default=1024)
-    ap.add_argument("--starts", type=int, default=4)
-    ap.add_argument("--lr", type=float, default=0.1)
-    ap.add_argument("--dt", type=float, default=0.0, help="surrogate RK4 step of the gradient [s] (0: the campaign's)")
-    ap.add_argument("--screen", type=float, default=0.1, help="share of the budget the gradient screens uniformly")
+    # None: the config's [falsify] value (faults_mc.toml: 4 starts, lr 0.3, a 5 ms surrogate), else the default
+    ap.add_argument("--starts", type=int, default=None)
+    ap.add_argument("--lr", type=float, default=None)
+    ap.add_argument("--dt", type=float, default=None, help="surrogate RK4 step of the gradient [s] (0: the campaign's)")
+    ap.add_argument("--screen", type=float, default=None, help="share of the budget the gradient screens uniformly")
     ap.add_argument("--asmc-budget", type=int, default=256)
     ap.add_argument("--envelope-budget", type=int, default=32)
     ap.add_argument("--levels", type=int, default=3)
