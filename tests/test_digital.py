@@ -15,6 +15,10 @@ from quadftc_jax.pytree import cast_floats
 from quadftc_jax.scenarios import paper
 
 H = 0.6  # s: short paper runs
+# Tests share compiled programs (sim._EXECUTABLES) through equal configs: the 1 kHz controller beside a 2 kHz
+# observer (dt 0.5 ms, k = 2 steps a period) and a 100 Hz ASMC logged every step (k = 10).
+OBS = SimConfig(horizon=0.3, dt=5e-4, log_every=20, control_rate=1000.0)
+HELD = SimConfig(horizon=0.2, log_every=1, controller="asmc", control_rate=100.0)
 
 
 @pytest.mark.parametrize("rate, field", [
@@ -54,12 +58,11 @@ def test_observer_on_its_own_clock():
     """observer_rate = control_rate is the default sampled loop bit for bit; a 2 kHz observer beside a 1 kHz
     controller (dt = 0.5 ms) is another loop, within 0.03 m of the continuous one over 0.3 s of the paper
     run (over the 25 s mission it is what keeps ANFTSMC flying at 1 kHz: README, control_rate)."""
-    cfg = SimConfig(horizon=0.3, dt=5e-4, log_every=20, control_rate=1000.0)
-    base, same, fast = (sim.simulate(paper(), config=dataclasses.replace(cfg, observer_rate=f))
+    base, same, fast = (sim.simulate(paper(), config=dataclasses.replace(OBS, observer_rate=f))
                         for f in (0.0, 1000.0, 2000.0))
     for name in base._fields:
         assert np.array_equal(getattr(base, name), getattr(same, name)), name
-    c = sim.simulate(paper(), config=dataclasses.replace(cfg, control_rate=0.0))
+    c = sim.simulate(paper(), config=dataclasses.replace(OBS, control_rate=0.0))
     assert fast.alive.all() and 0 < np.abs(fast.pos - c.pos).max() < 0.03
     assert np.abs(fast.sigma_hat - base.sigma_hat).max() > 0
 
@@ -82,7 +85,7 @@ def test_filter_zoh_is_exact():
 def test_commands_held_over_a_period(controller):
     """100 Hz at dt = 1 ms, logged every step: the sent thrust, torques and force change only at every
     10th step (the controller ran once per period), while the plant moves every step."""
-    r = sim.simulate(paper(), config=SimConfig(horizon=0.2, log_every=1, controller=controller, control_rate=100.0))
+    r = sim.simulate(paper(), config=dataclasses.replace(HELD, controller=controller))
     for name in ("Uz", "U_R", "U", "sigma_hat", "m_hat", "S", "f_cmd"):
         a = getattr(r, name).reshape(20, 10, -1)
         assert np.array_equal(a, np.broadcast_to(a[:, :1], a.shape)), name
@@ -93,12 +96,12 @@ def test_commands_held_over_a_period(controller):
 
 
 def test_log_layouts_agree():
-    """log_every 1 (samples inside a period), 5 (= k) and 10 (two periods per sample) log the same run."""
-    base = SimConfig(horizon=0.4, control_rate=200.0)
-    r1, r5, r10 = (sim.simulate(paper(), config=dataclasses.replace(base, log_every=n)) for n in (1, 5, 10))
+    """ANFTSMC at 1 kHz, dt 0.5 ms (k = 2): log_every 1 (samples inside a period), 2 (= k) and 20 (ten
+    periods per sample; OBS, the observer test's run) log the same run."""
+    r1, r2, r20 = (sim.simulate(paper(), config=dataclasses.replace(OBS, log_every=n)) for n in (1, 2, 20))
     for name in ("pos", "att", "e_pos", "e_att", "Uz", "U_R", "sigma_hat", "mu", "d"):
-        np.testing.assert_allclose(getattr(r1, name)[::5], getattr(r5, name), rtol=1e-6, atol=1e-6, err_msg=name)
-        np.testing.assert_allclose(getattr(r5, name)[::2], getattr(r10, name), rtol=1e-6, atol=1e-6, err_msg=name)
+        np.testing.assert_allclose(getattr(r1, name)[::2], getattr(r2, name), rtol=1e-6, atol=1e-6, err_msg=name)
+        np.testing.assert_allclose(getattr(r2, name)[::10], getattr(r20, name), rtol=1e-6, atol=1e-6, err_msg=name)
 
 
 @pytest.mark.parametrize("controller, tol", [("anftsmc", 0.03), ("asmc", 0.01), ("se3", 0.002)])
@@ -115,11 +118,11 @@ def test_1khz_close_to_continuous(controller, tol):
 
 
 def test_batch_matches_single_runs():
-    cfg = SimConfig(horizon=0.2, log_every=10, control_rate=500.0, controller="asmc")
+    """Three runs in lane groups of 2 against run 1 flown alone (HELD: sim.simulate's program of the hold test)."""
     p, s = cast_floats(Params.paper(), jnp.float32), cast_floats(paper(), jnp.float32)
     keys = jax.random.split(jax.random.key(3), 3)
     stack = lambda t: jax.tree_util.tree_map(lambda a: np.stack([a] * 3), t)
-    recs, _ = jax.jit(sim.rollout_batch, static_argnums=(3, 4))(stack(p), stack(s), keys, cfg, 2)
-    one, _ = jax.jit(sim.rollout, static_argnums=3)(p, s, keys[1], cfg)
+    recs, _ = jax.jit(sim.rollout_batch, static_argnums=(3, 4))(stack(p), stack(s), keys, HELD, 2)
+    one = sim.simulate(paper(), config=HELD, key=keys[1])
     np.testing.assert_allclose(recs.pos[1], one.pos, rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(recs.U_R[1], one.U_R, rtol=1e-4, atol=1e-5)

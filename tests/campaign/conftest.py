@@ -1,8 +1,10 @@
 """Shared fixtures: one small campaign config and its reference results (computed once per session). The
 campaign machinery does not depend on the controller: ASMC, which compiles about twice as fast as ANFTSMC."""
 
+import contextlib
 import os
 
+import jax
 import pytest
 
 from quadftc_jax import campaign
@@ -29,16 +31,45 @@ RUNS = 40
 
 
 @pytest.fixture(scope="session")
+def xla_cache(tmp_path_factory):
+    """Environment of the campaign tests' fresh processes (CLI clients, Ray nodes and their workers): one
+    persistent XLA compilation cache, so a program is compiled by the first process that needs it and loaded
+    by the others (the same executable: the results do not change)."""
+    return {"JAX_COMPILATION_CACHE_DIR": str(tmp_path_factory.mktemp("xla_cache")),
+            "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
+
+
+@pytest.fixture(scope="session")
 def cfg(tmp_path_factory):
     p = tmp_path_factory.mktemp("cfg") / "c.toml"
     p.write_text(CFG.format(runs=RUNS))
     return str(p)
 
 
+@contextlib.contextmanager
+def writing_to(cache: dict):
+    """This process's compiles also go to the fresh processes' persistent cache (``xla_cache``) meanwhile."""
+    from jax.experimental.compilation_cache import compilation_cache as cc
+
+    old = jax.config.jax_compilation_cache_dir, jax.config.jax_persistent_cache_min_compile_time_secs
+    jax.config.update("jax_compilation_cache_dir", cache["JAX_COMPILATION_CACHE_DIR"])
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    cc.reset_cache()
+    try:
+        yield
+    finally:
+        jax.config.update("jax_compilation_cache_dir", old[0])
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", old[1])
+        cc.reset_cache()
+
+
 @pytest.fixture(scope="session")
-def reference(cfg, tmp_path_factory):
+def reference(cfg, xla_cache, tmp_path_factory):
+    """(results folder, runs.csv text, summary) of the campaign of ``cfg`` in chunks of 8 (flown as 16 runs):
+    its programs are those of the CLI and Ray clients of test_run.py and test_ray.py (written to ``xla_cache``)."""
     out = str(tmp_path_factory.mktemp("ref"))
-    s = campaign.run(campaign.load(cfg), out, config_path=cfg, chunk=8, progress=False)
+    with writing_to(xla_cache):
+        s = campaign.run(campaign.load(cfg), out, config_path=cfg, chunk=8, progress=False)
     with open(os.path.join(out, "runs.csv")) as f:
         return out, f.read(), s
 

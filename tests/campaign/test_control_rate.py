@@ -15,6 +15,7 @@ from quadftc_jax import campaign
 from quadftc_jax.campaign import execute, results
 from quadftc_jax.campaign.labels import label
 from quadftc_jax.campaign.plots import _groups, draw
+from quadftc_jax.campaign.run import _logged_fn
 from quadftc_jax.campaign.sampling import grid_index, sample
 from quadftc_jax.campaign.stats import wilson
 from quadftc_jax.params import Params
@@ -75,14 +76,17 @@ def flown(tmp_path_factory):
     grid = _run(tmp_path_factory, "grid", vary=GRID, **every)
     spec = campaign.load(grid[2])
     varied = execute.inputs(spec, Params.paper(), np.arange(2))[2]
-    sizes = {v: execute._chunk_fn(dataclasses.replace(spec.sim, controller="asmc", control_rate=v), varied,
-                                  spec.requirements)._cache_size() for v in (0.0, 100.0)}
-    return {"grid": grid, "compiles": sizes, 0.0: _run(tmp_path_factory, "c0"),
-            100.0: _run(tmp_path_factory, "c100", sim="control_rate = 100", **every)}
+    cfgs = {v: dataclasses.replace(spec.sim, controller="asmc", control_rate=v) for v in (0.0, 100.0)}
+    sizes = {v: execute._chunk_fn(c, varied, spec.requirements)._cache_size() for v, c in cfgs.items()}
+    flown = {"grid": grid, "compiles": sizes, 0.0: _run(tmp_path_factory, "c0"),
+             100.0: _run(tmp_path_factory, "c100", sim="control_rate = 100", **every)}
+    flown["logged"] = {v: _logged_fn(c, varied)._cache_size() for v, c in cfgs.items()}  # the c100 campaign's too
+    return flown
 
 
 def test_each_rate_compiles_once(flown):
     assert flown["compiles"] == {0.0: 1, 100.0: 1}
+    assert flown["logged"] == {0.0: 1, 100.0: 1}  # the saved trajectories: one full-log program per rate
 
 
 def test_runs_of_each_rate_are_bit_identical_to_a_single_rate_campaign(flown):

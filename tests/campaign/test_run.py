@@ -15,8 +15,8 @@ from quadftc_jax.config import ConfigError
 from .conftest import RUNS
 
 
-def _cli(*args):
-    env = {**os.environ, "PYTHONPATH": os.getcwd()}
+def _cli(cache, *args):
+    env = {**os.environ, "PYTHONPATH": os.getcwd(), **cache}
     return subprocess.Popen([sys.executable, "-m", "quadftc_jax.cli", "campaign", *args, "--quiet"], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
 
@@ -28,9 +28,9 @@ def test_runs_csv_does_not_depend_on_chunk_size(cfg, reference, tmp_path):
     assert reference[1].count("\n") == RUNS + 1
 
 
-def test_kill_9_then_resume_on_two_devices_gives_identical_results(cfg, reference, tmp_path):
+def test_kill_9_then_resume_on_two_devices_gives_identical_results(cfg, reference, xla_cache, tmp_path):
     out = str(tmp_path / "killed")
-    p = _cli(cfg, "--out", out, "--chunk", "2", "--devices", "1")
+    p = _cli(xla_cache, cfg, "--out", out, "--chunk", "2", "--devices", "1")
     chunks = os.path.join(out, "chunks", "asmc")
     t0 = time.time()
     finished = lambda: [f for f in os.listdir(chunks) if f.endswith(".npz")] if os.path.isdir(chunks) else []
@@ -41,7 +41,7 @@ def test_kill_9_then_resume_on_two_devices_gives_identical_results(cfg, referenc
     n_done = len(finished())  # a temp file caught mid-write is not a chunk
     assert 0 < n_done < RUNS // 2, "the kill should land mid-campaign"
     assert not os.path.exists(os.path.join(out, "runs.csv"))
-    r = _cli(cfg, "--out", out, "--resume", "--devices", "2")
+    r = _cli(xla_cache, cfg, "--out", out, "--resume", "--devices", "2")
     log = r.communicate()[0].decode()
     assert r.returncode == 0, log
     with open(os.path.join(out, "runs.csv")) as f:
