@@ -118,11 +118,11 @@ def test_1khz_close_to_continuous(controller, tol):
 
 
 def test_batch_matches_single_runs():
-    """Three runs in lane groups of 2 against run 1 flown alone (HELD: sim.simulate's program of the hold test)."""
+    cfg = SimConfig(horizon=0.2, log_every=10, control_rate=500.0, controller="asmc")
     p, s = cast_floats(Params.paper(), jnp.float32), cast_floats(paper(), jnp.float32)
     keys = jax.random.split(jax.random.key(3), 3)
     stack = lambda t: jax.tree_util.tree_map(lambda a: np.stack([a] * 3), t)
-    recs, _ = jax.jit(sim.rollout_batch, static_argnums=(3, 4))(stack(p), stack(s), keys, HELD, 2)
-    one = sim.simulate(paper(), config=HELD, key=keys[1])
+    recs, _ = jax.jit(sim.rollout_batch, static_argnums=(3, 4))(stack(p), stack(s), keys, cfg, 2)
+    one, _ = jax.jit(sim.rollout, static_argnums=3)(p, s, keys[1], cfg)
     np.testing.assert_allclose(recs.pos[1], one.pos, rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(recs.U_R[1], one.U_R, rtol=1e-4, atol=1e-5)
