@@ -3,15 +3,32 @@
 import re
 from pathlib import Path
 
+import jax
 import numpy as np
+
+COMPILE = "/jax/core/compile/backend_compile_duration"
 
 
 def test_readme_api_example_runs():
+    """Run in three pieces, in order, in one namespace: its jitted ``qf.rollout`` compiles nothing (it is
+    the program ``simulate`` compiled, as the README says)."""
     text = Path(__file__).resolve().parents[1].joinpath("README.md").read_text()
     code = re.search(r"```python\n(.*?)```", text, re.DOTALL).group(1)
     code = code.replace("horizon=10.0", "horizon=0.5").replace("print(", "(")
+    a, b = code.index("# the pure jitted rollout"), code.index("# B runs at once")
     ns: dict = {}
-    exec(compile(code, "README.md", "exec"), ns)  # noqa: S102 (runs our own README example)
+    names: list = []
+    listen = lambda event, duration, fun_name="", **kw: names.append(fun_name) if event == COMPILE else None
+    for piece, start, end in ((0, 0, a), (1, a, b), (2, b, len(code))):
+        src = "\n" * code[:start].count("\n") + code[start:end]  # README line numbers in tracebacks
+        if piece == 1:
+            jax.monitoring.register_event_duration_secs_listener(listen)
+        try:
+            exec(compile(src, "README.md", "exec"), ns)  # noqa: S102 (runs our own README example)
+        finally:
+            if piece == 1:
+                jax.monitoring.unregister_event_duration_listener(listen)
+    assert not [n for n in names if "rollout" in n], names  # jit(qf.rollout) reused simulate's program
     assert ns["rec"].t.shape == (100,) and ns["recs"].t.shape == (100,)
     np.testing.assert_allclose(ns["xdot"], 0.0, atol=1e-6)  # hover at m g
     np.testing.assert_allclose(ns["recs"].pos, ns["rec"].pos, atol=1e-6)

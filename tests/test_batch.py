@@ -9,6 +9,10 @@ from quadftc_jax import Params, SimConfig, faults, payload, scenarios
 from quadftc_jax.pytree import cast_floats, replace
 from quadftc_jax.sim import rollout, rollout_batch
 
+B = 5  # runs: groups of 2 lanes, 3 groups, the last padded
+CFG = SimConfig(horizon=0.1, log_every=1)  # every step logged: one copy of the step in the program
+run = jax.jit(rollout_batch, static_argnums=(3, 4, 5))  # shared by the tests here and in test_lanes.py
+
 
 def _mixed(B):
     base = scenarios.paper()
@@ -29,12 +33,11 @@ def test_rollout_batch_equals_vmap_of_rollout(controller="anftsmc"):
     """5 mixed runs in groups of 2 lanes (3 groups, one padded): every Record field and the final state.
     float32; one run uses libm trig where the batch uses the polynomials of numerics.py (1-ulp
     differences, amplified by the high-gain loop: 1e-4 of each field's scale)."""
-    B = 5
     p, s = _mixed(B)
-    cfg = SimConfig(horizon=0.1, log_every=5, controller=controller)
+    cfg = replace(CFG, controller=controller)
     keys = jax.random.split(jax.random.key(7), B)
     want = jax.jit(jax.vmap(rollout, in_axes=(0, 0, 0, None)), static_argnums=3)(p, s, keys, cfg)
-    got = jax.jit(rollout_batch, static_argnums=(3, 4))(p, s, keys, cfg, 2)
+    got = run(p, s, keys, cfg, 2, (0, 0))
     names = [str(k) for k, _ in jax.tree_util.tree_leaves_with_path(want)]
     for name, w, g in zip(names, jax.tree_util.tree_leaves(want), jax.tree_util.tree_leaves(got)):
         assert w.shape == g.shape, name
@@ -48,14 +51,12 @@ def test_shared_leaves_give_the_numbers_of_broadcast_ones():
     amplifies the 1-ulp differences: up to 1.5e-4 of a field's scale, in d-hat, over 0.05 s; checked
     to 1e-3). 5 runs in groups of 2 lanes. (tests/campaign/test_execute.py checks shared params beside
     a batched scenario.)"""
-    B = 5
-    cfg = SimConfig(horizon=0.05, log_every=5)
+    cfg = CFG
     keys = jax.random.split(jax.random.key(3), B)
     p1 = cast_floats(Params.paper(), jnp.float32)
     s1 = cast_floats(scenarios.paper(), jnp.float32)
     every = lambda t: jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (B,) + jnp.shape(a)), t)
-    run = jax.jit(rollout_batch, static_argnums=(3, 4, 5))
-    want = run(every(p1), every(s1), keys, cfg, 2, (0, 0))
+    want = run(every(p1), every(s1), keys, cfg, 2, (0, 0))  # the program of the test above
     # all shared; a gain sweep over one scenario; a prefix: only the scenario's p0 per run
     s_axes = jax.tree_util.tree_map(lambda _: None, s1, is_leaf=lambda x: not hasattr(x, "__dataclass_fields__"))
     cases = (((p1, s1), (None, None)), ((every(p1), s1), (0, None)),

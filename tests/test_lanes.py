@@ -6,9 +6,9 @@ import jax
 import numpy as np
 import pytest
 
-from quadftc_jax import SimConfig, bench, lanes
-from quadftc_jax.sim import default_lanes, rollout_batch
-from tests.test_batch import _mixed
+from quadftc_jax import bench, lanes
+from quadftc_jax.sim import default_lanes
+from tests.test_batch import CFG, _mixed, run
 
 
 @pytest.fixture
@@ -19,14 +19,13 @@ def cache(tmp_path, monkeypatch):
 
 
 def test_lane_count_gives_bit_identical_records():
-    """7 mixed runs (varied gains and scenarios) in groups of 3 (the last padded) and all 7 together:
-    every Record field and the final state bit for bit (lanes 64 .. 1024 on 300 runs too, measured)."""
-    B = 7
+    """5 mixed runs (varied gains and scenarios) in groups of 2 (the last padded) and all 5 together:
+    every Record field and the final state bit for bit (lanes 64 .. 1024 on 300 runs too, measured).
+    The grouped program is test_batch's (one compile when both files run in one process)."""
+    B = 5
     p, s = _mixed(B)
-    cfg = SimConfig(horizon=0.1, dt=0.005, log_every=2)
     keys = jax.random.split(jax.random.key(11), B)
-    run = jax.jit(rollout_batch, static_argnums=(3, 4))
-    outs = [jax.tree_util.tree_leaves(run(p, s, keys, cfg, n)) for n in (3, 0)]
+    outs = [jax.tree_util.tree_leaves(run(p, s, keys, CFG, n, (0, 0))) for n in (2, 0)]
     for other in outs[1:]:
         for a, b in zip(outs[0], other, strict=True):
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
@@ -60,12 +59,12 @@ def test_unreadable_cache_falls_back(cache):
 
 
 def test_calibrate_on_tiny_sizes_picks_a_candidate():
-    r = lanes.calibrate(candidates=(2, 4), batch=8, steps=5, repeats=2, controller="asmc")  # asmc: quicker compile
+    r = lanes.calibrate(candidates=(2, 4), batch=8, steps=1, repeats=2, controller="asmc")  # asmc: quicker compile
     assert r["best"] in (2, 4)
     assert set(r["steps_per_s"]) == {"2", "4"}
     for v in r["steps_per_s"].values():
         assert 0 < v["min"] <= v["median"] <= v["max"]
-    assert r["machine"] == lanes.machine_key() and r["batch"] == 8 and r["steps"] == 5
+    assert r["machine"] == lanes.machine_key() and r["batch"] == 8 and r["steps"] == 1
 
 
 def test_bench_records_the_calibration_and_writes_the_cache(cache, tmp_path, monkeypatch):

@@ -13,7 +13,10 @@ from quadftc_jax.pytree import cast_floats, replace
 from quadftc_jax.registry import CONTROLLER_NAMES
 from quadftc_jax.sim import rk4_step
 
-SHORT = SimConfig(horizon=1.0, log_every=10)
+# one program shared by most tests here (and its metrics): 4 s is the longest horizon they need, every step
+# logged (a logged step compiles once; log_every > 1 adds a second copy of the step); a run takes 0.1 s
+BASE = SimConfig(horizon=4.0, log_every=1)
+VARIANT = SimConfig(horizon=1.0, log_every=1)  # the variants' 1 s runs (and the mixed batch's ASMC solo runs)
 
 
 def test_rk4_error_falls_16x_when_dt_halves():
@@ -32,20 +35,22 @@ def test_rk4_error_falls_16x_when_dt_halves():
                     observer_rhs(obs, X2, jnp.concatenate([F, tq]), m, J, p.vehicle.k_drag, p.vehicle.g,
                                  p.observer)), None
 
-        def solve(dt, T=2.0):
+        @jax.jit
+        def solve(dt, n):  # n steps of dt [s]; dt and n traced: one program for every step size
             s = (jnp.zeros(12).at[5].set(0.5), observer_init(jnp.zeros(6).at[2].set(0.5), jnp.float64))
-            body = lambda c, i: (rk4_step(f, c, dt, i * dt, (i + 0.5) * dt, (i + 1) * dt)[0], None)
-            return jnp.concatenate([a.ravel() for a in jax.lax.scan(body, s, jnp.arange(round(T / dt)))[0]])
+            body = lambda i, c: rk4_step(f, c, dt, i * dt, (i + 0.5) * dt, (i + 1) * dt)[0]
+            return jnp.concatenate([a.ravel() for a in jax.lax.fori_loop(0, n, body, s)])
 
-        ref = solve(1.25e-3)
-        e = [float(jnp.max(jnp.abs(solve(dt) - ref))) for dt in (2e-2, 1e-2, 5e-3)]
+        solve_T = lambda dt, T=2.0: solve(jnp.float64(dt), round(T / dt))
+        ref = solve_T(1.25e-3)
+        e = [float(jnp.max(jnp.abs(solve_T(dt) - ref))) for dt in (2e-2, 1e-2, 5e-3)]
         assert 12 < e[0] / e[1] < 20 and 12 < e[1] / e[2] < 20, e
 
 
 def test_same_key_same_numbers_other_key_differs():
     s = scenarios.paper()
-    a, b = simulate(s, config=SHORT, key=3), simulate(s, config=SHORT, key=3)
-    c = simulate(s, config=SHORT, key=4)
+    a, b = simulate(s, config=BASE, key=3), simulate(s, config=BASE, key=3)
+    c = simulate(s, config=BASE, key=4)
     for x, y in zip(a, b):
         np.testing.assert_array_equal(x, y)
     assert not np.array_equal(a.pos, c.pos)
@@ -54,22 +59,22 @@ def test_same_key_same_numbers_other_key_differs():
 
 def test_noise_zero_is_deterministic_in_key():
     s = scenarios.with_noise(scenarios.paper(), 0.0)
-    np.testing.assert_array_equal(simulate(s, config=SHORT, key=1).pos, simulate(s, config=SHORT, key=2).pos)
+    np.testing.assert_array_equal(simulate(s, config=BASE, key=1).pos, simulate(s, config=BASE, key=2).pos)
 
 
 def test_log_every_subsamples_the_same_run():
     s = scenarios.paper()
-    r1 = simulate(s, config=replace(SHORT, log_every=1), key=0)
-    r10 = simulate(s, config=SHORT, key=0)
-    assert r1.t.shape == (1000,) and r10.t.shape == (100,)
+    r1 = simulate(s, config=BASE, key=0)
+    r10 = simulate(s, config=replace(BASE, log_every=10), key=0)
+    assert r1.t.shape == (4000,) and r10.t.shape == (400,)
     np.testing.assert_allclose(r10.pos, r1.pos[::10], atol=1e-6)
     np.testing.assert_allclose(r10.t, r1.t[::10], atol=1e-6)
 
 
-@pytest.mark.parametrize("cfg", [*(SimConfig(horizon=1.0, controller=c) for c in CONTROLLER_NAMES if c != "anftsmc"),
-                                 SimConfig(horizon=1.0, estimator="none"),
-                                 SimConfig(horizon=1.0, observer_model="adaptive"),
-                                 SimConfig(horizon=1.0, sign="exact", yaw_source="desired")])
+@pytest.mark.parametrize("cfg", [*(replace(VARIANT, controller=c) for c in CONTROLLER_NAMES if c != "anftsmc"),
+                                 replace(VARIANT, estimator="none"),
+                                 replace(VARIANT, observer_model="adaptive"),
+                                 replace(VARIANT, sign="exact", yaw_source="desired")])
 def test_variants_run_finite(cfg):
     r = simulate(scenarios.paper(), config=cfg)
     assert r.alive.all() and np.all(np.isfinite(r.pos))
@@ -79,7 +84,7 @@ def test_variants_run_finite(cfg):
 def test_zero_initial_velocity_diverges_coupled_is_flagged_and_decoupled_converges():
     """docs/derivation.md §11.1: V(0) = 0 leaves the funnel (coupled); the decoupled plant converges."""
     s = scenarios.with_zero_initial_velocity(scenarios.nofault())
-    cfg = SimConfig(horizon=2.0, log_every=1)
+    cfg = BASE
     r = simulate(s, config=cfg)
     m = metrics.run_metrics(r, s, Params.paper().ppf, cfg)
     assert bool(m.crash) and metrics.CRASH_REASONS[int(m.crash_reason)] in ("ppf", "nonfinite", "tilt")
@@ -95,9 +100,9 @@ def test_zero_initial_velocity_diverges_coupled_is_flagged_and_decoupled_converg
 def test_nonfinite_run_is_frozen_and_flagged():
     p = Params.paper()
     s = replace(scenarios.paper(), noise=np.full(6, 1e30))  # absurd disturbance overflows float32
-    r = simulate(s, p, SHORT)
+    r = simulate(s, p, BASE)
     assert not r.alive[-1] and np.all(np.isfinite(r.pos))
-    m = metrics.run_metrics(r, s, p.ppf, SHORT)
+    m = metrics.run_metrics(r, s, p.ppf, BASE)
     assert metrics.CRASH_REASONS[int(m.crash_reason)] == "nonfinite"
     json.dumps(metrics.to_jsonable(m), allow_nan=False)
 
@@ -106,7 +111,7 @@ def test_float32_and_float64_agree_on_early_metrics():
     s = scenarios.paper()
     out = {}
     for dt in ("float32", "float64"):
-        cfg = SimConfig(horizon=4.0, log_every=1, dtype=dt)
+        cfg = replace(BASE, dtype=dt)  # float32: BASE itself
         out[dt] = metrics.run_metrics(simulate(s, config=cfg), s, Params.paper().ppf, cfg)
     a, b = out["float32"], out["float64"]
     np.testing.assert_allclose(a.settle_pos, b.settle_pos, atol=0.02)
@@ -131,7 +136,7 @@ def test_float32_and_float64_agree_on_early_metrics():
     (lambda p, s, c: (p, replace(s, load=replace(s.load, rho0=10.0)), c), "m_bounds"),
 ])
 def test_bad_input_is_refused_with_the_field_named(change, field):
-    p, s, c = change(Params.paper(), scenarios.paper(), SHORT)
+    p, s, c = change(Params.paper(), scenarios.paper(), BASE)
     with pytest.raises(ValueError, match=field):
         simulate(s, p, c)
 
@@ -149,14 +154,15 @@ def test_largest_accepted_dt_matches_1ms():
     s = scenarios.with_noise(scenarios.paper(), 0.0)  # the noise draws differ between step sizes
     out = []
     for dt in (1e-3, 5e-3):
-        cfg = SimConfig(horizon=4.0, dt=dt, log_every=1)
+        cfg = replace(BASE, dt=dt)  # 1 ms: BASE itself
         out.append(metrics.run_metrics(simulate(s, config=cfg), s, Params.paper().ppf, cfg))
     np.testing.assert_allclose(out[0].settle_pos, out[1].settle_pos, atol=0.01)
     np.testing.assert_allclose(out[0].ppf_ratio, out[1].ppf_ratio, rtol=5e-3)  # 2-3 digits, docs/derivation.md §10
 
 
 def test_rollout_vmaps_over_mixed_load_families_and_fault_kinds():
-    """Family and kind are data: one vmapped batch mixes them, each run equal to its solo run."""
+    """Family and kind are data: one vmapped batch mixes them, each run equal to its solo run (ASMC: the
+    load and fault models do not depend on the controller; the solo runs reuse the ASMC variant's program)."""
     from quadftc_jax.model import faults as F
     from quadftc_jax.model import payload as L
     from quadftc_jax.sim import rollout
@@ -165,7 +171,7 @@ def test_rollout_vmaps_over_mixed_load_families_and_fault_kinds():
     runs = [replace(base, load=L.step_drop(2.0, 0.3, 1.0), fault=F.with_step(F.no_fault(), 2, 0.3, 0.2)),
             replace(base, load=L.linear_spray(2.0, 0.1, 1.0), fault=F.with_ramp(F.no_fault(), 4, 0.4, 0.1, 0.5)),
             replace(base, fault=F.eq41())]
-    cfg = SimConfig(horizon=0.5, log_every=10)
+    cfg = replace(VARIANT, controller="asmc")
     p = cast_floats(Params.paper(), jnp.float32)
     batch = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *[cast_floats(s, jnp.float32) for s in runs])
     recs, _ = jax.jit(jax.vmap(rollout, in_axes=(None, 0, None, None)), static_argnums=3)(
@@ -180,13 +186,13 @@ def test_rollout_vmaps_over_mixed_load_families_and_fault_kinds():
 def test_tsekf_monitor_is_passive():
     """A monitor never changes the flight; it is logged in sigma_mon and scored in monitor_est_err."""
     s = scenarios.paper()
-    base = simulate(s, config=SHORT)
-    mon = simulate(s, config=replace(SHORT, monitor="tsekf"))
+    base = simulate(s, config=BASE)
+    mon = simulate(s, config=replace(BASE, monitor="tsekf"))
     for name in ("pos", "att", "U", "U_R", "sigma_hat", "d_hat"):
         np.testing.assert_array_equal(getattr(mon, name), getattr(base, name))
     assert np.all(base.sigma_mon == 1.0) and np.any(mon.sigma_mon != 1.0)
     with pytest.raises(ValueError, match="monitor"):
-        simulate(s, config=replace(SHORT, monitor="rbf"))  # the RBF already feeds the controller
-    m = metrics.run_metrics(mon, s, Params.paper().ppf, replace(SHORT, monitor="tsekf"))
-    assert np.all(np.isnan(m.monitor_est_err))  # no fault onset + 2 s within 1 s
+        simulate(s, config=replace(BASE, monitor="rbf"))  # the RBF already feeds the controller
+    m = metrics.run_metrics(mon, s, Params.paper().ppf, replace(BASE, monitor="tsekf"))
+    assert np.all(np.isnan(m.monitor_est_err))  # no fault onset + 2 s within 4 s (eq 41's first onset: 3 s)
     assert np.all(np.isfinite(base.f_cmd)) and np.array_equal(base.f_cmd, base.f_motor)
