@@ -48,7 +48,7 @@ def test_rollout_batch_equals_vmap_of_rollout(controller="anftsmc"):
 def test_shared_leaves_give_the_numbers_of_broadcast_ones():
     """in_axes None (params and scenario shared, only the noise keys differ) equals broadcasting them to
     every run, to float32 rounding (XLA may fold a shared value differently; the high-gain loop
-    amplifies the 1-ulp differences: up to 1.5e-4 of a field's scale, in d-hat, over 0.05 s; checked
+    amplifies the 1-ulp differences: up to 2.4e-4 of a field's scale, in d-hat, over 0.1 s; checked
     to 1e-3). 5 runs in groups of 2 lanes. (tests/campaign/test_execute.py checks shared params beside
     a batched scenario.)"""
     cfg = CFG
