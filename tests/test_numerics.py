@@ -4,8 +4,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from quadftc_jax.numerics import asin, atan2, once, sincos
+from quadftc_jax import numerics
+from quadftc_jax.numerics import once
 from quadftc_jax.sim import DIVERGED, State, run_ok
+
+# jitted, as the simulator runs them (one program each instead of one per primitive)
+asin, atan2, sincos = (jax.jit(f) for f in (numerics.asin, numerics.atan2, numerics.sincos))
 
 
 def test_sincos_matches_numpy_over_a_wide_range():
