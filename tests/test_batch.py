@@ -10,7 +10,7 @@ from quadftc_jax.pytree import cast_floats, replace
 from quadftc_jax.sim import rollout, rollout_batch
 
 B = 5  # runs: groups of 2 lanes, 3 groups, the last padded
-CFG = SimConfig(horizon=0.1, log_every=1)  # every step logged: one copy of the step in the program
+CFG = SimConfig(horizon=0.1, log_every=1)  # every step logged: the step alone in the program
 run = jax.jit(rollout_batch, static_argnums=(3, 4, 5))  # shared by the tests here and in test_lanes.py
 
 

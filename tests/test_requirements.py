@@ -105,8 +105,8 @@ def test_smooth_margins_tend_to_the_exact_ones_from_below():
 def test_the_smooth_margin_has_a_finite_gradient_on_a_paper_run():
     """d(smooth smallest margin)/d(gains) through a short paper run (ASMC, tanh sign, 0.6 s, 5 ms steps: the
     margins do not depend on the controller; the tuner's and the search's own tests cover the ANFTSMC and
-    observer paths), and d/d(logged signals). Every step logged: with log_every > 1 the step is traced twice
-    (the logged one and the inner scan), which doubles the gradient's compile."""
+    observer paths), and d/d(logged signals). Every step logged: the program holds the step alone, without the
+    separate Record evaluation that a log_every > 1 block adds."""
     cfg = SimConfig(controller="asmc", horizon=0.6, dt=0.005, log_every=1, estimator="none")
     scen = cast_floats(scenarios.paper(), jnp.float32)
     params = cast_floats(Params.paper(), jnp.float32)

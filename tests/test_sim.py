@@ -14,7 +14,7 @@ from quadftc_jax.registry import CONTROLLER_NAMES
 from quadftc_jax.sim import rk4_step
 
 # one program shared by most tests here (and its metrics): 4 s is the longest horizon they need, every step
-# logged (a logged step compiles once; log_every > 1 adds a second copy of the step); a run takes 0.1 s
+# logged (the step alone: log_every > 1 adds a separate Record evaluation); a run takes 0.1 s
 BASE = SimConfig(horizon=4.0, log_every=1)
 VARIANT = SimConfig(horizon=1.0, log_every=1)  # the variants' 1 s runs (and the mixed batch's ASMC solo runs)
 

@@ -49,19 +49,15 @@ def cfg(tmp_path_factory):
 
 @contextlib.contextmanager
 def writing_to(cache: dict):
-    """This process's compiles also go to the fresh processes' persistent cache (``xla_cache``) meanwhile."""
-    from jax.experimental.compilation_cache import compilation_cache as cc
-
-    old = jax.config.jax_compilation_cache_dir, jax.config.jax_persistent_cache_min_compile_time_secs
-    jax.config.update("jax_compilation_cache_dir", cache["JAX_COMPILATION_CACHE_DIR"])
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    cc.reset_cache()
+    """Meanwhile this process writes every program, not only those over 1 s of compile, to the session's
+    persistent cache (``xla_cache``, tests/conftest.py), as the fresh processes it serves do."""
+    assert jax.config.jax_compilation_cache_dir == cache["JAX_COMPILATION_CACHE_DIR"]
+    old = jax.config.jax_persistent_cache_min_compile_time_secs
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)  # read at every write
     try:
         yield
     finally:
-        jax.config.update("jax_compilation_cache_dir", old[0])
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", old[1])
-        cc.reset_cache()
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", old)
 
 
 @pytest.fixture(scope="session")

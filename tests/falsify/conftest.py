@@ -1,7 +1,8 @@
 """One small synthetic search, flown once per session: ASMC, 1 s, a z-channel step fault whose severity is
 the only continuous quantity (the worst case is the top of its range: a weaker z channel loses more altitude).
-Every step logged: with log_every > 1 the step is traced twice (the logged one and the inner scan), which
-nearly doubles the compile of the surrogate's gradient (54.7 -> 30.8 CPU-s) and of the exact runs."""
+Every step logged: the programs hold the step alone, without the separate Record evaluation that a
+log_every > 1 block adds (before the step was compiled once, log_every 4 had traced it twice: 54.7 against
+30.8 CPU-s for the surrogate's gradient)."""
 
 import pytest
 
