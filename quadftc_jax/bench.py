@@ -234,14 +234,16 @@ def bound(cost: dict, rates: dict, devices: int) -> float:
     return devices / per_step_s
 
 
-def gradient(runs: int, horizon: float, remat: bool, dtype: str = "float32", max_temp_bytes: float = 8 * 2**30) -> dict:
+def gradient(runs: int, horizon: float, remat: bool, dtype: str = "float32", max_temp_bytes: float = 8 * 2**30,
+             rk4: str = "scan") -> dict:
     """Time and memory of one gradient of a simple tuning-style loss, mean over runs of the integrated
     squared position error, w.r.t. all ANFTSMC gains (alpha, beta, k1, k2, q, p, delta, c, eps), for
     ``runs`` paper runs (each its own noise key) over ``horizon`` s, the runs split over the local
     devices (``DeviceRunner``: one shard's gradient per device, side by side). The loss accumulates in
     the carry of ``sim.step_fn``; ``remat`` checkpoints the steps and blocks of up to 100 steps (two
     levels: per-step checkpoints alone kept 0.62 GB of carries for 25 s). (quadftc_jax.tune owns
-    the real loss.) Not run (run_s None) when XLA plans more than ``max_temp_bytes`` of temporaries."""
+    the real loss.) ``rk4``: ``SimConfig.rk4`` (the tuner's default, "scan"). Not run (run_s None) when XLA plans
+    more than ``max_temp_bytes`` of temporaries."""
     import resource
 
     import jax
@@ -253,7 +255,7 @@ def gradient(runs: int, horizon: float, remat: bool, dtype: str = "float32", max
     from .params import SimConfig
     from .pytree import replace
 
-    cfg = SimConfig(horizon=horizon, log_every=1, dtype=dtype)
+    cfg = SimConfig(horizon=horizon, log_every=1, dtype=dtype, rk4=rk4)
     ndev = max(d for d in range(1, jax.local_device_count() + 1) if runs % d == 0)  # equal shards, no padding
     K = max(k for k in range(1, 101) if cfg.n_steps % k == 0)  # steps per checkpointed block
 
@@ -297,8 +299,8 @@ def gradient(runs: int, horizon: float, remat: bool, dtype: str = "float32", max
             val = float(vals.sum())
             finite = all(bool(np.all(np.isfinite(a))) for a in jax.tree_util.tree_leaves(grads))
         runner.close()
-    return {"runs": runs, "horizon_s": horizon, "steps": cfg.n_steps, "remat": remat, "block_steps": K, "dtype": dtype,
-            "devices": ndev, "loss": "mean over runs of integral |e_pos|^2 dt (benchmark's own)", "loss_value": val,
+    return {"runs": runs, "horizon_s": horizon, "steps": cfg.n_steps, "remat": remat, "rk4": rk4, "block_steps": K,
+            "dtype": dtype, "devices": ndev, "loss": "mean over runs of integral |e_pos|^2 dt (benchmark's own)", "loss_value": val,
             "grad_finite": finite, "compile_s": compile_s, "run_s": run_s,
             "xla_temp_bytes": temp, "peak_rss_after_compile_bytes": rss_compiled,
             "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}
@@ -492,7 +494,8 @@ def table(result: dict) -> str:
     for r in recs:
         if r.get("kind") == "gradient":
             took = f"{r['run_s']:.1f} s" if r["run_s"] is not None else "not run (memory)"
-            lines.append(f"\ngradient {r['runs']} runs x {r['horizon_s']} s, checkpoint={r['remat']}: "
+            lines.append(f"\ngradient {r['runs']} runs x {r['horizon_s']} s, checkpoint={r['remat']}, "
+                         f"rk4 {r.get('rk4', 'unrolled')}: "
                          f"{took} (+{r['compile_s']:.1f} s compile), XLA temp "
                          f"{(r['xla_temp_bytes'] or 0) / 2**30:.2f} GiB, peak RSS {r['peak_rss_bytes'] / 2**30:.2f} GiB "
                          f"({r['peak_rss_after_compile_bytes'] / 2**30:.2f} GiB already after the compile)")

@@ -199,6 +199,7 @@ class Params:
 CONTROLLERS = registry.CONTROLLER_NAMES
 SIGNS = ("tanh", "exact", "sqrt")
 REMATS = ("none", "step", "block")
+RK4S = ("unrolled", "scan")
 OBSERVER_MODELS = ("true", "adaptive")
 PLANTS = ("coupled", "decoupled", "rigid")
 ESTIMATORS = registry.ESTIMATOR_NAMES
@@ -219,6 +220,9 @@ class SimConfig:
     sign: str = static("tanh")  # "tanh" (boundary layer, §10) | "exact" | "sqrt" (s/sqrt(s^2+eps^2))
     pow_eps: float = static(0.0)  # 0: plain |x|^a sign(x); > 0: smooth powers with this layer (tuning)
     remat: str = static("none")  # jax.checkpoint for gradients: "none" | "step" | "block" (log_every steps)
+    rk4: str = static("unrolled")  # RK4's 4 derivative evaluations: "unrolled" (straight-line code; batched
+    #                                   forward runs 2-3x faster) | "scan" (one lax.scan: the derivative compiled
+    #                                   once; programs compile ~2x faster, vmapped gradients run ~1.5x faster)
     estimator: str = static("rbf")  # fault estimator fed to a controller that uses one (ANFTSMC): "rbf" | "tsekf" |
     #                                 "none" (sigma-hat = 1)
     monitor: str = static("none")  # a passive estimator, logged as Record.sigma_mon: "none" | "rbf" | "tsekf"
@@ -268,7 +272,8 @@ def validate_config(cfg: SimConfig) -> None:
     for name, allowed in (("controller", CONTROLLERS), ("sign", SIGNS), ("estimator", ESTIMATORS),
                           ("monitor", MONITORS), ("tsekf_model", TSEKF_MODELS), ("actuators", ACTUATORS),
                           ("observer_model", OBSERVER_MODELS), ("plant", PLANTS),
-                          ("yaw_source", ("measured", "desired")), ("dtype", DTYPES), ("remat", REMATS)):
+                          ("yaw_source", ("measured", "desired")), ("dtype", DTYPES), ("remat", REMATS),
+                          ("rk4", RK4S)):
         if getattr(cfg, name) not in allowed:
             raise ValueError(f"config.{name} = {getattr(cfg, name)!r}; expected one of {allowed}")
     number(cfg.dt, "config.dt", 0.0, MAX_DT, lo_open=True, why="s; RK4 on this loop")

@@ -48,17 +48,37 @@ def run_ok(state: State, batch_ndim: int):
     return jnp.isfinite(once(total))
 
 
-def rk4_step(f, state, dt, at_start, at_mid, at_end):
+def rk4_step(f, state, dt, at_start, at_mid, at_end, scan: bool = False):
     """Classical RK4 on a pytree state; f(state, arg) -> (state_dot, aux), where arg describes the
-    stage's instant (the time, or precomputed time signals). Returns (new, aux at stage 1)."""
+    stage's instant (the time, or precomputed time signals). Returns (new, aux at stage 1).
+
+    ``scan``: the four stages are one ``lax.scan`` over (stage offset, weight, instant), so f is
+    compiled once instead of four times (``SimConfig.rk4``: smaller programs and faster gradients,
+    slower batch-last forward runs)."""
     axpy = lambda s, k, h: jax.tree_util.tree_map(lambda a, b: a + h * b, s, k)
-    k1, aux = f(state, at_start)
-    k2, _ = f(axpy(state, k1, 0.5 * dt), at_mid)
-    k3, _ = f(axpy(state, k2, 0.5 * dt), at_mid)
-    k4, _ = f(axpy(state, k3, dt), at_end)
-    new = jax.tree_util.tree_map(lambda s, a, b, c, e: s + (dt / 6.0) * (a + 2.0 * b + 2.0 * c + e),
-                                 state, k1, k2, k3, k4)
-    return new, aux
+    if not scan:
+        k1, aux = f(state, at_start)
+        k2, _ = f(axpy(state, k1, 0.5 * dt), at_mid)
+        k3, _ = f(axpy(state, k2, 0.5 * dt), at_mid)
+        k4, _ = f(axpy(state, k3, dt), at_end)
+        new = jax.tree_util.tree_map(lambda s, a, b, c, e: s + (dt / 6.0) * (a + 2.0 * b + 2.0 * c + e),
+                                     state, k1, k2, k3, k4)
+        return new, aux
+    dtype = jnp.result_type(dt)
+    ats = jax.tree_util.tree_map(lambda *a: jnp.stack([jnp.asarray(x) for x in a]), at_start, at_mid, at_mid, at_end)
+    h = jnp.asarray([0.0, 0.5, 0.5, 1.0], dtype) * dt
+    w = jnp.asarray([1.0, 2.0, 2.0, 1.0], dtype)
+
+    def stage(carry, x):  # carry: (sum of w_j k_j so far, k of the previous stage)
+        acc, k = carry
+        hj, wj, at = x
+        kj, aux = f(axpy(state, k, hj), at)
+        return (axpy(acc, kj, wj), kj), aux
+
+    zero = jax.tree_util.tree_map(jnp.zeros_like, state)
+    (acc, _), aux = jax.lax.scan(stage, (zero, zero), (h, w, ats))  # a dropped aux is removed as dead code
+    return jax.tree_util.tree_map(lambda s, a: s + (dt / 6.0) * a, state, acc), jax.tree_util.tree_map(
+        lambda a: a[0], aux)
 
 
 def step_inputs(params: Params, scen: Scenario, seed, i, cfg: SimConfig):
@@ -99,7 +119,7 @@ def step_fn(params: Params, scen: Scenario, seed, cfg: SimConfig):
     def step(carry, i):
         state, alive = carry
         f, cont, pick, upd = stage_one(state, i)
-        new, rec = rk4_step(f, cont, dt, pick(0), pick(1), pick(2))
+        new, rec = rk4_step(f, cont, dt, pick(0), pick(1), pick(2), cfg.rk4 == "scan")
         new = new._replace(**{E.slot: E.predict(*upd[n], new.u_int, pick(0), nom, params, cfg, dt)
                               for n, E in discrete.items()})
         keep = alive & run_ok(new, alive.ndim)

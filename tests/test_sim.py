@@ -19,8 +19,10 @@ BASE = SimConfig(horizon=4.0, log_every=1)
 VARIANT = SimConfig(horizon=1.0, log_every=1)  # the variants' 1 s runs (and the mixed batch's ASMC solo runs)
 
 
-def test_rk4_error_falls_16x_when_dt_halves():
-    """The integrator on the smooth part of the loop (plant + observer, smooth inputs)."""
+@pytest.mark.parametrize("scan", [False, True])
+def test_rk4_error_falls_16x_when_dt_halves(scan):
+    """The integrator on the smooth part of the loop (plant + observer, smooth inputs), with its four
+    stages written out or as one lax.scan (``SimConfig.rk4``)."""
     with jax.enable_x64(True):
         p = cast_floats(Params.paper(), jnp.float64)
         sig = jnp.array([0.9, 0.8, 0.7, 0.6, 0.9, 1.0])
@@ -38,13 +40,24 @@ def test_rk4_error_falls_16x_when_dt_halves():
         @jax.jit
         def solve(dt, n):  # n steps of dt [s]; dt and n traced: one program for every step size
             s = (jnp.zeros(12).at[5].set(0.5), observer_init(jnp.zeros(6).at[2].set(0.5), jnp.float64))
-            body = lambda i, c: rk4_step(f, c, dt, i * dt, (i + 0.5) * dt, (i + 1) * dt)[0]
+            body = lambda i, c: rk4_step(f, c, dt, i * dt, (i + 0.5) * dt, (i + 1) * dt, scan)[0]
             return jnp.concatenate([a.ravel() for a in jax.lax.fori_loop(0, n, body, s)])
 
         solve_T = lambda dt, T=2.0: solve(jnp.float64(dt), round(T / dt))
         ref = solve_T(1.25e-3)
         e = [float(jnp.max(jnp.abs(solve_T(dt) - ref))) for dt in (2e-2, 1e-2, 5e-3)]
         assert 12 < e[0] / e[1] < 20 and 12 < e[1] / e[2] < 20, e
+
+
+def test_rk4_scan_flies_the_run_of_the_unrolled_stages():
+    """``rk4 = "scan"`` (the stages as one lax.scan, the tuner's and the worst-case search's gradients) is
+    the same integrator: in float64 the paper run's records agree with the unrolled stages' to rounding.
+    (log_every 1, the other block form: tests/test_bench.py, the gradient's loss against rollout_batch.)"""
+    cfg = SimConfig(horizon=1.0, log_every=10, dtype="float64")
+    a = simulate(scenarios.paper(), config=cfg, key=0)
+    b = simulate(scenarios.paper(), config=replace(cfg, rk4="scan"), key=0)
+    for name in ("pos", "att", "U_R", "sigma_hat"):
+        np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=1e-9, atol=1e-9, err_msg=name)
 
 
 def test_same_key_same_numbers_other_key_differs():

@@ -16,7 +16,7 @@ import math
 
 from ..campaign.spec import CampaignSpec, from_dict
 from ..limits import MAX_RUNS, ConfigError, number
-from ..params import SIGNS, SimConfig, validate_config
+from ..params import RK4S, SIGNS, SimConfig, validate_config
 from ..tables import check_keys, read_toml
 from .names import METHODS
 
@@ -42,6 +42,7 @@ class Options:
     onset: float  # [s] surrogate: step faults as ramps of this length
     dt: float  # [s] surrogate RK4 step (0: the campaign's)
     remat: str  # surrogate checkpointing: none | step | block
+    rk4: str  # surrogate RK4 stages: scan | unrolled (SimConfig.rk4)
     screen: float  # gradient: share of the budget spent on uniform points before the descents start
     grad_cost: float  # runs charged per gradient run (0: the measured gradient / forward time ratio)
     patience: int  # gradient: restart a start after this many steps without a better exact margin
@@ -60,7 +61,7 @@ class Options:
 
 DEFAULTS = {"method": "all", "budget": 512, "starts": 8, "seed": None, "requirement": None, "hold": {}, "chunk": 16,
             "lr": 0.05, "temp": 0.05, "sign": "tanh", "eps_scale": 1.0, "pow_eps": 1e-4, "onset": 0.05, "dt": 0.0,
-            "remat": "step", "screen": 0.1, "grad_cost": 0.0, "patience": 4, "sigma0": 0.3, "population": 0, "top_k": 5, "dedup": 0.1, "levels": 4,
+            "remat": "step", "rk4": "scan", "screen": 0.1, "grad_cost": 0.0, "patience": 4, "sigma0": 0.3, "population": 0, "top_k": 5, "dedup": 0.1, "levels": 4,
             "envelope_budget": 64, "envelope_method": "random", "verify": True}
 
 
@@ -92,6 +93,8 @@ def parse(table: dict, spec: CampaignSpec, flags: dict | None = None) -> Options
         raise ConfigError(f"{where('sign')} = {o['sign']!r}; the surrogate's sign must be smooth: tanh or sqrt")
     if o["remat"] not in ("none", "step", "block"):
         raise ConfigError(f"{where('remat')} = {o['remat']!r}; expected none, step or block")
+    if o["rk4"] not in RK4S:
+        raise ConfigError(f"{where('rk4')} = {o['rk4']!r}; expected {' or '.join(RK4S)}")
     if not isinstance(o["verify"], bool):
         raise ConfigError(f"{where('verify')} = {o['verify']!r} must be true or false")
     opts = Options(
@@ -100,7 +103,7 @@ def parse(table: dict, spec: CampaignSpec, flags: dict | None = None) -> Options
         requirement=req, hold=dict(o["hold"]), chunk=num("chunk", 2, 4096, integer=True),
         lr=num("lr", 0.0, 1.0, lo_open=True), temp=num("temp", 0.0, 10.0, lo_open=True), sign=o["sign"],
         eps_scale=num("eps_scale", 0.0, 1e3, lo_open=True), pow_eps=num("pow_eps", 0.0, 1.0),
-        onset=num("onset", 0.0, spec.sim.horizon), dt=num("dt", 0.0, 5e-3), remat=o["remat"],
+        onset=num("onset", 0.0, spec.sim.horizon), dt=num("dt", 0.0, 5e-3), remat=o["remat"], rk4=o["rk4"],
         screen=num("screen", 0.0, 1.0), grad_cost=num("grad_cost", 0.0, 1e4),
         patience=num("patience", 1, MAX_RUNS, integer=True), sigma0=num("sigma0", 0.0, 1.0, lo_open=True),
         population=num("population", 0, 4096, integer=True), top_k=num("top_k", 0, 1000, integer=True),
@@ -115,7 +118,7 @@ def surrogate_config(spec: CampaignSpec, opts: Options, controller: str) -> SimC
     """The gradient's config: the campaign's with the surrogate's sign, powers, checkpointing and step
     (its log_every rescaled to keep the campaign's sample spacing)."""
     cfg = dataclasses.replace(spec.sim, controller=controller, sign=opts.sign, pow_eps=opts.pow_eps,
-                              remat=opts.remat)
+                              remat=opts.remat, rk4=opts.rk4)
     if opts.dt and opts.dt != spec.sim.dt:
         every = spec.sim.log_every * spec.sim.dt / opts.dt
         if abs(every - round(every)) > 1e-9 or round(every) < 1:

@@ -110,6 +110,7 @@ def build(tc: TuneConfig) -> Problem:
     mission = tc.cfg
     h = float(tc.train["horizon"])
     smooth = {"sign": tc.train["sign"], "pow_eps": float(tc.train["pow_eps"]), "remat": tc.train["remat"]}
+    mission = replace(mission, rk4=tc.train["rk4"])  # the tuner's own programs (the held-out campaign: [sim])
     horizons = [float(x) for x in tc.train["curriculum"] if x < h] + [h]
     steps = int(tc.optimizer["steps"])
     stages = tuple((round(i * steps / len(horizons)), replace(mission, horizon=x, **smooth))

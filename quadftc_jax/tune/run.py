@@ -61,8 +61,9 @@ def measure(p: Problem) -> dict:
 
 
 def _agg(costs: np.ndarray, p: Problem) -> np.ndarray:
-    """(G,) aggregate (mean or CVaR) of (G, B) run costs."""
-    return np.asarray(jax.vmap(lambda c: aggregate(c, p.spec))(jnp.asarray(costs, jnp.float64)), np.float64)
+    """(G,) aggregate (mean or CVaR) of (G, B) run costs, in float64 whatever the simulation dtype."""
+    with jax.enable_x64(True):
+        return np.asarray(jax.vmap(lambda c: aggregate(c, p.spec))(jnp.asarray(costs, jnp.float64)), np.float64)
 
 
 def _checkpoint_points(p: Problem, st):

@@ -17,7 +17,7 @@ import json
 from ..campaign import spec as cspec
 from ..config import ConfigError, with_gains
 from ..limits import MAX_HORIZON, MAX_RUNS, MAX_TUNE_RUNS, SEED_MAX, number
-from ..params import Params, validate_config
+from ..params import RK4S, Params, validate_config
 from ..tables import check_keys, numbers, read_toml, typed
 from .loop import make_optimizer
 from .objective import AGGREGATES, TERMS, ObjectiveSpec
@@ -111,7 +111,7 @@ def from_dict(d: dict, starts: int | None = None) -> TuneConfig:
     if starts is not None:
         d = {**d, "train": {**(d.get("train") or {}), "starts": starts}} if isinstance(d.get("train", {}), dict) else d
     train = _table(d, "train", {"n": 16, "horizon": 0.0, "curriculum": [], "sign": "tanh", "pow_eps": 1e-4,
-                                "remat": "block", "eps_start": 3.0, "anneal_frac": 0.5, "eval_every": 5, "chunk": 16,
+                                "remat": "block", "rk4": "scan", "eps_start": 3.0, "anneal_frac": 0.5, "eval_every": 5, "chunk": 16,
                                 "starts": 1, "start_spread": 0.15})
     val = _table(d, "validation", {"n": 16, "seed": 1})
     heldout = _table(d, "heldout", {"runs": 512, "seed": 2, "chunk": 0, "vary": {}})
@@ -156,6 +156,8 @@ def from_dict(d: dict, starts: int | None = None) -> TuneConfig:
         raise ConfigError(f"train.sign = {train['sign']!r}; expected tanh or sqrt (a smooth surrogate)")
     if train["remat"] not in ("none", "step", "block"):
         raise ConfigError(f"train.remat = {train['remat']!r}; expected none, step or block")
+    if train["rk4"] not in RK4S:
+        raise ConfigError(f"train.rk4 = {train['rk4']!r}; expected {' or '.join(RK4S)}")
     if not (train["eps_start"] >= 1 and 0 <= train["anneal_frac"] <= 1 and train["pow_eps"] >= 0):
         raise ConfigError("train.eps_start must be >= 1, train.anneal_frac in [0, 1], train.pow_eps >= 0")
     obj = _table(d, "objective", {"weights": {}, "time_power": 0.0, "ppf_start": 0.8, "aggregate": "mean",
