@@ -199,7 +199,7 @@ class Params:
 CONTROLLERS = registry.CONTROLLER_NAMES
 SIGNS = ("tanh", "exact", "sqrt")
 REMATS = ("none", "step", "block")
-RK4S = ("unrolled", "scan")
+RK4S = ("auto", "unrolled", "scan")
 OBSERVER_MODELS = ("true", "adaptive")
 PLANTS = ("coupled", "decoupled", "rigid")
 ESTIMATORS = registry.ESTIMATOR_NAMES
@@ -220,9 +220,10 @@ class SimConfig:
     sign: str = static("tanh")  # "tanh" (boundary layer, §10) | "exact" | "sqrt" (s/sqrt(s^2+eps^2))
     pow_eps: float = static(0.0)  # 0: plain |x|^a sign(x); > 0: smooth powers with this layer (tuning)
     remat: str = static("none")  # jax.checkpoint for gradients: "none" | "step" | "block" (log_every steps)
-    rk4: str = static("unrolled")  # RK4's 4 derivative evaluations: "unrolled" (straight-line code; batched
-    #                                   forward runs 2-3x faster) | "scan" (one lax.scan: the derivative compiled
-    #                                   once; programs compile ~2x faster, vmapped gradients run ~1.5x faster)
+    rk4: str = static("auto")  # RK4's 4 derivative evaluations: "unrolled" (straight-line code: batch-last forward
+    #                            runs 2.4x faster) | "scan" (one lax.scan, the derivative compiled once: programs
+    #                            compile ~40 % faster, gradients run ~1.5x faster) | "auto": scan for one run
+    #                            (``rollout``, vmapped or not), unrolled for ``rollout_batch``'s batch-last lanes
     estimator: str = static("rbf")  # fault estimator fed to a controller that uses one (ANFTSMC): "rbf" | "tsekf" |
     #                                 "none" (sigma-hat = 1)
     monitor: str = static("none")  # a passive estimator, logged as Record.sigma_mon: "none" | "rbf" | "tsekf"

@@ -103,6 +103,7 @@ def step_fn(params: Params, scen: Scenario, seed, cfg: SimConfig):
     dt = jnp.asarray(cfg.dt, dtype)
 
     discrete = {n: E for n, E in estimators(cfg).items() if E.rhs is None}
+    scan = cfg.rk4 == "scan" or (cfg.rk4 == "auto" and jnp.ndim(seed) == 1)  # auto: one run (seed (2,)) scans
 
     def stage_one(state, i):
         """(f, the continuous state, stage instants, discrete updates) of step i; a discrete estimator
@@ -119,7 +120,7 @@ def step_fn(params: Params, scen: Scenario, seed, cfg: SimConfig):
     def step(carry, i):
         state, alive = carry
         f, cont, pick, upd = stage_one(state, i)
-        new, rec = rk4_step(f, cont, dt, pick(0), pick(1), pick(2), cfg.rk4 == "scan")
+        new, rec = rk4_step(f, cont, dt, pick(0), pick(1), pick(2), scan)
         new = new._replace(**{E.slot: E.predict(*upd[n], new.u_int, pick(0), nom, params, cfg, dt)
                               for n, E in discrete.items()})
         keep = alive & run_ok(new, alive.ndim)

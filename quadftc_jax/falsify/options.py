@@ -94,7 +94,7 @@ def parse(table: dict, spec: CampaignSpec, flags: dict | None = None) -> Options
     if o["remat"] not in ("none", "step", "block"):
         raise ConfigError(f"{where('remat')} = {o['remat']!r}; expected none, step or block")
     if o["rk4"] not in RK4S:
-        raise ConfigError(f"{where('rk4')} = {o['rk4']!r}; expected {' or '.join(RK4S)}")
+        raise ConfigError(f"{where('rk4')} = {o['rk4']!r}; expected one of {', '.join(RK4S)}")
     if not isinstance(o["verify"], bool):
         raise ConfigError(f"{where('verify')} = {o['verify']!r} must be true or false")
     opts = Options(

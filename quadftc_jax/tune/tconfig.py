@@ -157,7 +157,7 @@ def from_dict(d: dict, starts: int | None = None) -> TuneConfig:
     if train["remat"] not in ("none", "step", "block"):
         raise ConfigError(f"train.remat = {train['remat']!r}; expected none, step or block")
     if train["rk4"] not in RK4S:
-        raise ConfigError(f"train.rk4 = {train['rk4']!r}; expected {' or '.join(RK4S)}")
+        raise ConfigError(f"train.rk4 = {train['rk4']!r}; expected one of {', '.join(RK4S)}")
     if not (train["eps_start"] >= 1 and 0 <= train["anneal_frac"] <= 1 and train["pow_eps"] >= 0):
         raise ConfigError("train.eps_start must be >= 1, train.anneal_frac in [0, 1], train.pow_eps >= 0")
     obj = _table(d, "objective", {"weights": {}, "time_power": 0.0, "ppf_start": 0.8, "aggregate": "mean",

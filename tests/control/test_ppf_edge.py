@@ -117,7 +117,8 @@ PAPER_4S = {"anftsmc": {"rms_pos": [0.020335223525762558, 0.0028681382536888123,
                      "settle_pos": [2.2200000286102295, 1.880000114440918, 0.0]}}
 
 
-CFG_4S = SimConfig(horizon=4.0, log_every=10)  # the program of PAPER_4S, shared by _fly (one compile)
+# the program of PAPER_4S (its RK4 stages written out, as when it was recorded), shared by _fly (one compile)
+CFG_4S = SimConfig(horizon=4.0, log_every=10, rk4="unrolled")
 
 
 @pytest.mark.parametrize("controller", ["anftsmc", "asmc"])
