@@ -154,11 +154,13 @@ def rollout_seeded(params: Params, scen: Scenario, seed, cfg: SimConfig):
     if n_log % k == 0:
         q = n_log // k
 
-        def body(carry, b):
+        def body(carry, b):  # q periods, logged at the first: one compiled period (its Records stacked)
             i0 = b * n_log
-            carry, rec = period(carry, i0)
-            if q > 1:
-                carry = jax.lax.scan(lambda c, j: (period(c, i0 + j * k)[0], None), carry, jnp.arange(1, q))[0]
+            if q == 1:
+                carry, rec = period(carry, i0)
+            else:
+                carry, recs = jax.lax.scan(lambda c, j: period(c, i0 + j * k), carry, jnp.arange(q))
+                rec = jax.tree_util.tree_map(lambda a: a[0], recs)
             return carry, jax.tree_util.tree_map(full, rec)
 
         n_body = cfg.n_records
