@@ -2,7 +2,8 @@
 
     python benchmarks/bench_single_run.py [--out benchmarks/out/single_run.json] [--repeats 5] [--all-cores]
 
-Writes one record per (controller, dtype) with compile and run times (median and spread over
+Writes one record per (controller, dtype, RK4 form: ``SimConfig.rk4`` "scan", the one-run default, and
+"unrolled") with compile and run times (median and spread over
 repeats, block_until_ready before the clock stops) and the jax/jaxlib versions and CPU. A single
 run is a one-core job: by default the process is pinned to one core before JAX starts (it measured
 about 5% faster than leaving the scheduler to move XLA's threads); ``--all-cores`` leaves it free.
@@ -37,8 +38,8 @@ from quadftc_jax.pytree import cast_floats
 from quadftc_jax.sim import rollout
 
 
-def bench(controller: str, dtype: str, repeats: int, log_every: int) -> dict:
-    cfg = SimConfig(controller=controller, dtype=dtype, log_every=log_every)
+def bench(controller: str, dtype: str, repeats: int, log_every: int, rk4: str) -> dict:
+    cfg = SimConfig(controller=controller, dtype=dtype, log_every=log_every, rk4=rk4)
     with jax.enable_x64(dtype == "float64"):
         p = cast_floats(Params.paper(), cfg.jnp_dtype)
         s = cast_floats(scenarios.paper(), cfg.jnp_dtype)
@@ -53,7 +54,7 @@ def bench(controller: str, dtype: str, repeats: int, log_every: int) -> dict:
             jax.block_until_ready(compiled(p, s, key))
             runs.append(time.perf_counter() - t0)
     med = statistics.median(runs)
-    return {"controller": controller, "dtype": dtype, "batch": 1, "steps": cfg.n_steps, "log_every": log_every,
+    return {"controller": controller, "dtype": dtype, "rk4": rk4, "batch": 1, "steps": cfg.n_steps, "log_every": log_every,
             "compile_s": compile_s, "run_s_median": med, "run_s_min": min(runs), "run_s_max": max(runs),
             "steps_per_s": cfg.n_steps / med, "repeats": repeats}
 
@@ -71,9 +72,9 @@ def main() -> None:
             "python": platform.python_version()}
     records = []
     for c in ("anftsmc", "asmc"):
-        for dt in ("float32", "float64"):
-            r = {**bench(c, dt, args.repeats, args.log_every), **meta}
-            print(f"{c:8s} {dt}: compile {r['compile_s']:.2f} s, run {r['run_s_median'] * 1e3:.1f} ms "
+        for dt, rk4 in ((d, f) for d in ("float32", "float64") for f in ("scan", "unrolled")):
+            r = {**bench(c, dt, args.repeats, args.log_every, rk4), **meta}
+            print(f"{c:8s} {dt} {rk4:8s}: compile {r['compile_s']:.2f} s, run {r['run_s_median'] * 1e3:.1f} ms "
                   f"({r['run_s_min'] * 1e3:.1f}-{r['run_s_max'] * 1e3:.1f}), {r['steps_per_s']:,.0f} RK4 steps/s")
             records.append(r)
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)

@@ -16,6 +16,7 @@ import numpy as np
 import optax
 
 from .engine import loss_and_grad
+from .objective import TERMS
 
 SCHEDULES = ("constant", "cosine", "exponential", "warmup_cosine")
 MAX_CONSECUTIVE_SKIPS = 5
@@ -153,8 +154,11 @@ def train(st: TrainState, opt, problem, steps: int, eps_start: float, anneal_ste
         if not good.all():
             st.skipped.append(k)
         if consecutive.max() >= MAX_CONSECUTIVE_SKIPS:
+            crashed = np.nanmean(np.asarray(out.terms, np.float64)[..., TERMS.index("crash")])
             raise ValueError(f"steps {st.skipped[-int(consecutive.max()):]} gave a non-finite loss or gradient in a "
-                             "row; lower optimizer.learning_rate (or clip_norm)")
+                             f"row, with {crashed:.0%} of the training runs crashed at the last; lower "
+                             "optimizer.learning_rate (or clip_norm), or start from gains that fly the training "
+                             "runs ([gains.initial])")
         st.step = k + 1
         dt = time.perf_counter() - t0
         runs += K * problem.n_runs * runs_per_grad * cfg.horizon / H

@@ -1,7 +1,8 @@
 """One tiny float64 tuning problem shared by the tune tests (a module-level jit compiles once per process).
 
 It logs every step and uses no jax.checkpoint: the gradient of the nested scan with remat compiles 2-3x slower
-(measured), and remat does not change the values. No observer (estimator "none") for the same reason. The
+(measured), and remat does not change the values. No observer (estimator "none") for the same reason, and
+the held-out campaign scans the RK4 stages too (its chunk program compiles in half the time). The
 scenario distribution is a campaign [vary] table (one fault with its onset inside the 0.2 s mission).
 """
 
@@ -15,7 +16,7 @@ BOUNDS = {"alpha": [1.1, 3.0], "beta": [1.05, 1.95], "k1": [0.01, 1.0], "k2": [0
           "q": [0.17, 17.0], "p": [0.08, 8.0], "delta": [0.03, 7.0], "c": [0.1, 12.0]}
 TINY = {
     "campaign": {"scenario": "nofault", "seed": 0},
-    "sim": {"horizon": 0.2, "dtype": "float64", "log_every": 1, "estimator": "none"},
+    "sim": {"horizon": 0.2, "dtype": "float64", "log_every": 1, "estimator": "none", "rk4": "scan"},
     "vary": {"noise": {"dist": "uniform", "low": 0.0, "high": 0.1},
              "fault": [{"channel": {"dist": "choice", "values": ["x", "z", "phi"]},
                         "severity": {"dist": "uniform", "low": 0.1, "high": 0.5},

@@ -66,7 +66,7 @@ def test_non_finite_steps_are_skipped_and_never_written(tiny_problem):
         bad = p.__class__(**{**p.__dict__, "data": p.data._replace(weights=p.data.weights.at[0].set(jnp.nan))})
         opt = _opt(p)
         st = init_state(opt, p.u0)
-        with pytest.raises(ValueError, match="learning_rate"):
+        with pytest.raises(ValueError, match=r"with 0% of the training runs crashed.*learning_rate"):
             train(st, opt, bad, 10, 1.0, 0, 2, stream=None)
     assert st.skipped == [0, 1, 2, 3, 4]
     for a, b in zip(jax.tree_util.tree_leaves(st.u), jax.tree_util.tree_leaves(p.u0), strict=True):
