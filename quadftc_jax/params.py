@@ -222,7 +222,7 @@ class SimConfig:
     remat: str = static("none")  # jax.checkpoint for gradients: "none" | "step" | "block" (log_every steps)
     rk4: str = static("auto")  # RK4's 4 derivative evaluations: "unrolled" (straight-line code: batch-last forward
     #                            runs 2.4x faster) | "scan" (one lax.scan, the derivative compiled once: programs
-    #                            compile ~40 % faster, gradients run ~1.5x faster) | "auto": scan for one run
+    #                            compile 30-55 % faster, gradients run 1.3-1.6x faster) | "auto": scan for one run
     #                            (``rollout``, vmapped or not), unrolled for ``rollout_batch``'s batch-last lanes
     estimator: str = static("rbf")  # fault estimator fed to a controller that uses one (ANFTSMC): "rbf" | "tsekf" |
     #                                 "none" (sigma-hat = 1)
