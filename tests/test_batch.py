@@ -48,15 +48,16 @@ def test_rollout_batch_equals_vmap_of_rollout(controller="anftsmc"):
 def test_shared_leaves_give_the_numbers_of_broadcast_ones():
     """in_axes None (params and scenario shared, only the noise keys differ) equals broadcasting them to
     every run, to float32 rounding (XLA may fold a shared value differently; the high-gain loop
-    amplifies the 1-ulp differences: up to 2.4e-4 of a field's scale, in d-hat, over 0.1 s; checked
-    to 1e-3). 5 runs in groups of 2 lanes. (tests/campaign/test_execute.py checks shared params beside
-    a batched scenario.)"""
-    cfg = CFG
+    amplifies the 1-ulp differences; checked to 1e-3 of a field's scale). 5 runs in groups of 2 lanes.
+    ASMC with RK4's stages scanned: the placement of shared leaves depends on neither, and the four
+    programs compile in 40 % of the time ANFTSMC's unrolled ones take. (tests/campaign/test_execute.py
+    checks shared params beside a batched scenario.)"""
+    cfg = replace(CFG, controller="asmc", rk4="scan")
     keys = jax.random.split(jax.random.key(3), B)
     p1 = cast_floats(Params.paper(), jnp.float32)
     s1 = cast_floats(scenarios.paper(), jnp.float32)
     every = lambda t: jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (B,) + jnp.shape(a)), t)
-    want = run(every(p1), every(s1), keys, cfg, 2, (0, 0))  # the program of the test above
+    want = run(every(p1), every(s1), keys, cfg, 2, (0, 0))
     # all shared; a gain sweep over one scenario; a prefix: only the scenario's p0 per run
     s_axes = jax.tree_util.tree_map(lambda _: None, s1, is_leaf=lambda x: not hasattr(x, "__dataclass_fields__"))
     cases = (((p1, s1), (None, None)), ((every(p1), s1), (0, None)),

@@ -13,7 +13,7 @@ from quadftc_jax.params import Params
 from quadftc_jax.scenarios import get
 from quadftc_jax.sim import simulate
 
-HORIZON, N, K = 2.5, 3, 2  # 3 seeds of 2.5 s; seed K is also flown alone
+HORIZON, N, K = 4.0, 3, 2  # 3 seeds of 4 s; seed K is also flown alone (ANFTSMC: test_sim.py's monitor program)
 
 
 @pytest.fixture(scope="module")

@@ -18,6 +18,7 @@ seed = 3
 controllers = ["asmc"]
 [sim]
 horizon = 0.4
+rk4 = "scan"    # the machinery does not depend on the RK4 form; the scanned stages compile faster
 [vary]
 noise = {{ dist = "uniform", low = 0.0, high = 0.3 }}
 [[vary.fault]]

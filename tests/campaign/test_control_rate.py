@@ -33,6 +33,7 @@ controllers = ["asmc"]
 horizon = 0.4
 dt = 0.005
 log_every = 4
+rk4 = "scan"    # the machinery does not depend on the RK4 form; the scanned stages compile faster
 {sim}
 [vary]
 {vary}

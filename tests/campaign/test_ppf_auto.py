@@ -18,7 +18,8 @@ P_D0 = np.array([0.0, 0.8, 0.0])  # the helix reference at t = 0
 
 
 def _spec(ppf=None, low=-0.3, high=0.3, runs=16):
-    d = {"campaign": {"runs": runs, "controllers": ["anftsmc"]}, "sim": {"horizon": 0.1},
+    # the funnel does not depend on the RK4 form; the scanned stages compile faster
+    d = {"campaign": {"runs": runs, "controllers": ["anftsmc"]}, "sim": {"horizon": 0.1, "rk4": "scan"},
          "vary": {"p0_offset": {"x": {"dist": "uniform", "low": low, "high": high}}}}
     return from_dict(d if ppf is None else {**d, "ppf": ppf})
 

@@ -63,7 +63,8 @@ def _wait_for(port, proc, timeout=120.0):
 @pytest.fixture(scope="module")
 def cluster(tmp_path_factory, xla_cache):
     """A head node started with RAY_AUTH_MODE=token and a token generated for it: (address, token file).
-    ``ray start --block`` in a session of its own, ended by signalling that session: ``ray stop`` would
+    One CPU, so one worker process starts JAX (the local cluster of the last test has one per core).
+    ``ray start --block`` in a session of its own, ended by killing that session: ``ray stop`` would
     end every Ray cluster of the machine, another test run's too."""
     d = tmp_path_factory.mktemp("ray")
     token = _token_file(d / "token")
@@ -72,20 +73,18 @@ def cluster(tmp_path_factory, xla_cache):
         port = s.getsockname()[1]
     env = _env(d, xla_cache, RAY_AUTH_MODE="token", RAY_AUTH_TOKEN_PATH=token)
     head = subprocess.Popen([_ray_cli(), "start", "--head", "--block", f"--port={port}", "--node-ip-address=127.0.0.1",
-                             "--num-cpus=2", "--include-dashboard=false", "--disable-usage-stats",
+                             "--num-cpus=1", "--include-dashboard=false", "--disable-usage-stats",
                              ], env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, start_new_session=True)
     try:
         _wait_for(port, head)
         yield f"127.0.0.1:{port}", token
     finally:
-        for sig, wait in ((signal.SIGTERM, 5), (signal.SIGKILL, 10)):
-            try:
-                os.killpg(head.pid, sig)
-                head.wait(wait)
-                break
-            except (ProcessLookupError, subprocess.TimeoutExpired):
-                continue
+        try:  # SIGTERM left it running for more than 5 s: nothing of it is kept, so no graceful stop
+            os.killpg(head.pid, signal.SIGKILL)
+            head.wait(10)
+        except ProcessLookupError:
+            pass
 
 
 def test_ray_executor_gives_the_local_runs_csv(cfg, reference, cluster, xla_cache, tmp_path):
