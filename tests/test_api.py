@@ -12,10 +12,11 @@ HIT = "/jax/compilation_cache/cache_hits"
 
 def test_readme_api_example_runs():
     """Run in three pieces, in order, in one namespace: its jitted ``qf.rollout`` compiles nothing (it is
-    the program ``simulate`` compiled, as the README says)."""
+    the program ``simulate`` compiled, as the README says). 1 s logged every 10 ms: the program of
+    test_cli.py's simulate run (the session's compilation cache)."""
     text = Path(__file__).resolve().parents[1].joinpath("README.md").read_text()
     code = re.search(r"```python\n(.*?)```", text, re.DOTALL).group(1)
-    code = code.replace("horizon=10.0", "horizon=0.5").replace("print(", "(")
+    code = code.replace("horizon=10.0", "horizon=1.0").replace("print(", "(")
     a, b = code.index("# the pure jitted rollout"), code.index("# B runs at once")
     ns: dict = {}
     names: list = []
