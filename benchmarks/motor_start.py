@@ -1,13 +1,17 @@
 """A start for motor tuning: ANFTSMC gains that fly paper-motor4 on the motor layer (eq 1 mixer, thrust limits,
-30 ms lag) with every default requirement held, found by random search where the paper gains crash at take-off.
+30 ms lag) with every default requirement held, and as many runs of the tuner's training set as it can, found by
+random search where the paper gains crash at take-off.
 
     python benchmarks/motor_start.py [--filter-wn 10] [--out results/motor_start]
 
 Stage 1 draws 1024 gain sets: for k1, k2, q, p, eps and delta, one log-uniform factor on the paper value for
 the three position channels and one for the three attitude channels. Stage 2 draws 512 around stage 1's best
-(a log-normal factor per channel, sigma 0.12 in log10). Each set flies the 25 s mission once (noise key k of
-the stage's split), all sets in one batched program per stage. Writes ``motor_start.json`` (per stage: sets
-held, sets alive at 25 s, the best margins; machine and versions) and ``gains.toml`` (the best set as a
+(a log-normal factor per channel, sigma 0.12 in log10). Each set flies the 25 s paper-motor4 mission once
+(noise key k of the stage's split), all sets in one batched program per stage. Stage 3 flies the 128 best
+sets of stage 2 that hold paper-motor4 on the 16 training runs of ``sweeps/tune_motors.toml`` (its [vary]
+distribution: payload family and size, a second motor fault, noise, start offset) and keeps the one that
+holds most of them (ties: the larger paper-motor4 margin). Writes ``motor_start.json`` (per stage: sets
+held, sets alive at 25 s, the best margins; machine and versions) and ``gains.toml`` (the kept set as a
 gains file's [nftsm] table: `quadftc simulate CONFIG --gains gains.toml`). ``sweeps/tune_motors.toml``'s
 [gains.initial] is this script's result with the defaults.
 """
@@ -24,7 +28,9 @@ import numpy as np
 from quadftc_jax import Params, SimConfig, bench, requirements, scenarios
 from quadftc_jax.pytree import cast_floats, replace
 from quadftc_jax.sim import rollout_batch
+from quadftc_jax.tune import problem, tconfig
 
+CONFIG = "sweeps/tune_motors.toml"
 NAMES = ("k1", "k2", "q", "p", "eps", "delta")
 WIDE = {"k1": (-1.5, 0.5), "k2": (-1.5, 0.5), "q": (-1.0, 0.5), "p": (-1.5, 0.5), "eps": (0.0, 1.5),
         "delta": (-1.0, 0.5)}  # log10 ranges of the stage-1 factors on the paper gains
@@ -62,6 +68,15 @@ def fly(gains: dict, cfg: SimConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return np.asarray(m.value), np.where(np.isfinite(mn), mn, -np.inf), np.asarray(recs.alive)[:, -1]
 
 
+def on_training_runs(gains: dict, idx, filter_wn: float) -> np.ndarray:
+    """(len(idx), runs) exact smallest margins of the sets ``idx`` on the training runs of CONFIG (25 s,
+    deployed sign, per-run funnels as the tuner flies them)."""
+    prob = problem.build(tconfig.load(CONFIG, None))
+    cfg = replace(prob.cfg_full, filter_wn=filter_wn)
+    sets = [replace(Params.paper().nftsm, **{name: gains[name][i] for name in NAMES}) for i in idx]
+    return np.asarray(prob.run(sets, prob.train, cfg).margin_min)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--filter-wn", type=float, default=10.0, help="command filter [rad/s] (default 10)")
@@ -83,6 +98,16 @@ def main():
         centre = {name: gains[name][best] for name in NAMES}
         print(f"stage {len(out['stages'])}: {n} sets, {out['stages'][-1]['held']} held every requirement, "
               f"{out['stages'][-1]['alive']} alive at 25 s; best smallest margin {mn[best]:.3f}")
+    t0 = time.time()
+    top = np.argsort(-mn)[: min(128, int(np.sum(mn > 0)))]
+    held = (on_training_runs(gains, top, a.filter_wn) > 0).sum(1)
+    keep = int(top[np.lexsort((mn[top], held))[-1]])  # most training runs held, then the larger margin
+    out["stages"].append({"sets": len(top), "training_runs_held": {"kept": int(held.max()), "median": float(
+        np.median(held)), "stage_2_best": int(held[0])}, "paper_motor4_margin": float(mn[keep]),
+        "seconds": round(time.time() - t0, 1)})
+    print(f"stage 3: the {len(top)} best of stage 2 on {CONFIG}'s training runs: the kept set holds "
+          f"{held.max()} (stage 2's best {held[0]}, median {np.median(held):g}); paper-motor4 margin {mn[keep]:.3f}")
+    centre = {name: gains[name][keep] for name in NAMES}
     out["best"] = {name: [float(f"{v:.4g}") for v in centre[name]] for name in NAMES}
     os.makedirs(a.out, exist_ok=True)
     with open(os.path.join(a.out, "motor_start.json"), "w") as f:

@@ -125,8 +125,10 @@ def train(st: TrainState, opt, problem, steps: int, eps_start: float, anneal_ste
     cfg_at(step), spec, reqs, n_runs, K and cfg_train_final (the horizon the budget is counted in).
 
     A start whose loss or gradient is non-finite at a step keeps its iterate and optimiser state; the step
-    is recorded in ``st.skipped``; after MAX_CONSECUTIVE_SKIPS in a row for one start a ValueError names the
-    learning rate. ``checkpoint(st)`` is called every ``checkpoint_every`` steps and at the end.
+    is recorded in ``st.skipped``; after MAX_CONSECUTIVE_SKIPS in a row for one start training stops early:
+    ``st.info["stopped"]`` says why (the learning rate, the crashed training runs) and the caller goes on
+    with the iterates validated so far (a resumed state that stopped does not train again).
+    ``checkpoint(st)`` is called every ``checkpoint_every`` steps, at the end and at an early stop.
     A step of B runs at horizon h counts K B runs_per_grad h / H simulated runs of the final training
     horizon H.
     """
@@ -135,7 +137,7 @@ def train(st: TrainState, opt, problem, steps: int, eps_start: float, anneal_ste
     consecutive = np.zeros(K, int)
     H = problem.cfg_train_final.horizon
     runs = st.history[-1]["runs"] if st.history else 0.0
-    while st.step < steps:
+    while st.step < steps and "stopped" not in st.info:
         k = st.step
         t0 = time.perf_counter()
         scale = eps_scale(k, eps_start, anneal_steps)
@@ -153,12 +155,6 @@ def train(st: TrainState, opt, problem, steps: int, eps_start: float, anneal_ste
         consecutive = np.where(good, 0, consecutive + 1)
         if not good.all():
             st.skipped.append(k)
-        if consecutive.max() >= MAX_CONSECUTIVE_SKIPS:
-            crashed = np.nanmean(np.asarray(out.terms, np.float64)[..., TERMS.index("crash")])
-            raise ValueError(f"steps {st.skipped[-int(consecutive.max()):]} gave a non-finite loss or gradient in a "
-                             f"row, with {crashed:.0%} of the training runs crashed at the last; lower "
-                             "optimizer.learning_rate (or clip_norm), or start from gains that fly the training "
-                             "runs ([gains.initial])")
         st.step = k + 1
         dt = time.perf_counter() - t0
         runs += K * problem.n_runs * runs_per_grad * cfg.horizon / H
@@ -175,6 +171,16 @@ def train(st: TrainState, opt, problem, steps: int, eps_start: float, anneal_ste
                   f"  |grad| {np.nanmax(gnorm):9.3g}  {dt:6.2f} s/step"
                   f"{f'  {int((~good).sum())} start(s) skipped' if not good.all() else ''}"
                   f"{f'  {int(n_bad.sum())} run(s) dropped' if n_bad.any() else ''}", file=stream, flush=True)
-        if checkpoint is not None and checkpoint_every and (st.step % checkpoint_every == 0 or st.step == steps):
+        if consecutive.max() >= MAX_CONSECUTIVE_SKIPS:
+            crashed = np.nanmean(np.asarray(out.terms, np.float64)[..., TERMS.index("crash")])
+            st.info["stopped"] = (f"training stopped at step {st.step} of {steps}: steps "
+                                  f"{st.skipped[-int(consecutive.max()):]} gave a non-finite loss or gradient in a "
+                                  f"row, with {crashed:.0%} of the training runs crashed at the last; lower "
+                                  "optimizer.learning_rate (or clip_norm), or start from gains that fly the training "
+                                  "runs ([gains.initial])")
+            if stream is not None:
+                print(f"warning: {st.info['stopped']}", file=stream, flush=True)
+        if checkpoint is not None and checkpoint_every and (st.step % checkpoint_every == 0 or st.step == steps
+                                                            or "stopped" in st.info):
             checkpoint(st)
     return st

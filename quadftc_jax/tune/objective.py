@@ -1,6 +1,7 @@
 """The tuning objective: per-run cost terms from a logged trajectory, and the batch aggregate (mean or CVaR).
 
-Terms of one run (time means over the logged samples, so they compare across horizons):
+Terms of one run (time means over the logged samples, so they compare across horizons; from the sample
+where a run crashes on, its samples count as zero, so the cost of a diverging run stays finite):
   0 pos     mean_t w(t) |e_pos|^2 [m^2]                 w(t) = (p + 1)(t/H)^p, p = ``time_power`` (0: flat)
   1 att     mean_t w(t) |e_att|^2 [rad^2]
   2 effort  mean_t |U_R|^2 [N^2 m^2]
@@ -46,8 +47,13 @@ def terms(rec, ppf, horizon: float, spec: ObjectiveSpec, margin):
     t = rec.t
     p = spec.time_power
     w = (p + 1.0) * (t / horizon) ** p if p else jnp.ones_like(t)
-    # samples of a run that died (and a last sample whose inputs blew up) count as zero; the crash term pays
-    live = rec.alive & jnp.all(jnp.isfinite(jnp.concatenate([rec.e_pos, rec.e_att, rec.U_R, rec.Uz[:, None]], 1)), 1)
+    # a run has crashed from its first sample that is dead, non-finite, tilted beyond TILT_LIMIT or on the
+    # funnel's edge (r >= 1): that sample and every later one count as zero (the crash term pays), so a
+    # diverging run's cost stays finite (its errors would overflow float32 before the state does)
+    finite = jnp.all(jnp.isfinite(jnp.concatenate([rec.e_pos, rec.e_att, rec.U_R, rec.Uz[:, None]], 1)), 1)
+    upright = jnp.max(jnp.abs(rec.att[:, :2]), -1) <= TILT_LIMIT
+    inside = jnp.max(ratio(ppf, rec.e_pos, rec.mu), -1) < 1.0  # False where non-finite
+    live = jax.lax.cummin((rec.alive & finite & upright & inside).astype(jnp.int32)) > 0
     keep = lambda x: jnp.where(live.reshape((-1,) + (1,) * (x.ndim - 1)), x, 0.0)
     e_pos, e_att, U_R, Uz = keep(rec.e_pos), keep(rec.e_att), keep(rec.U_R), keep(rec.Uz)
     pos = jnp.mean(w * jnp.sum(e_pos**2, -1))
@@ -59,8 +65,7 @@ def terms(rec, ppf, horizon: float, spec: ObjectiveSpec, margin):
     r = jnp.where(live[:, None], ratio(ppf, e_pos, rec.mu), 1.0)
     r0 = spec.ppf_start
     barrier = jnp.mean(jnp.sum(jax.nn.relu(r - r0) ** 2, -1)) / (1.0 - r0) ** 2
-    tilt = jnp.max(jnp.abs(rec.att[:, :2])) > TILT_LIMIT
-    crashed = (~rec.alive[-1]) | ~jnp.all(live) | tilt | (jnp.max(r) >= 1.0)
+    crashed = ~jnp.all(live)
     short = jax.nn.relu(spec.margin_goal - jnp.where(jnp.isfinite(margin), margin, -1.0))
     return jnp.stack([pos, att, effort, chatter, barrier, crashed.astype(t.dtype), short.astype(t.dtype)])
 

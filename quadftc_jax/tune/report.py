@@ -66,7 +66,7 @@ def summarise(p, st, baselines: dict, pair: dict, held_cost: np.ndarray, wall_s:
         "train": {"n": p.n_runs, "starts": p.K, "stages": [[s, c.horizon] for s, c in p.stages],
                   "mission_horizon_s": p.cfg_full.horizon, "sign": p.stages[-1][1].sign,
                   "pow_eps": p.stages[-1][1].pow_eps, "remat": p.stages[-1][1].remat, "steps": st.step,
-                  "skipped_steps": st.skipped, "dropped_runs_total": int(sum(sum(h["bad_runs"]) for h in st.history)),
+                  "stopped": st.info.get("stopped"), "skipped_steps": st.skipped, "dropped_runs_total": int(sum(sum(h["bad_runs"]) for h in st.history)),
                   "initial_loss": st.history[0]["loss"], "final_loss": st.history[-1]["loss"],
                   "points": st.info["points"], "norm": st.info["norm"],
                   "scenarios": {k: np.asarray(v).tolist() for k, v in p.train_table.items()}},
@@ -109,6 +109,7 @@ def markdown(r: dict) -> str:
              f"(eps annealed), pow_eps {t['pow_eps']}, remat `{t['remat']}`, {r['dtype']}; {t['steps']} steps, "
              f"steps with a skipped start {len(t['skipped_steps'])}, runs dropped for a non-finite gradient "
              f"{t['dropped_runs_total']}."), "",
+             *([f"**{t['stopped'][0].upper()}{t['stopped'][1:]}.**", ""] if t.get("stopped") else []),
              (f"Validation ({v['n']} runs, {v['horizon_s']} s, deployed sign): initial {_g(v['initial'])}, best "
              f"{_g(v['best'])} at step {v['best_step']} (start {v['best_start']}); the best iterate is written to "
              "gains.toml."), "",

@@ -126,6 +126,8 @@ def _tune(tc: TuneConfig, config_path: str, out: str, resume: bool, stream) -> d
     st = train(st, opt, p, steps, float(tc.train["eps_start"]), anneal, R,
                checkpoint=lambda s: save_checkpoint(ckpt, s, tc.fingerprint()),
                checkpoint_every=int(o["checkpoint_every"]), on_step=on_step, stream=stream)
+    if st.info["points"][-1]["step"] != st.step:  # stopped early between validations
+        _checkpoint_points(p, st)
     best = st.info["best"]
     tuned = p.gains({n: np.asarray(v) for n, v in best["u"].items()})
     write_gains(os.path.join(out, "gains.toml"), tuned, f"ANFTSMC gains tuned by `quadftc tune {config_path}`: the "

@@ -1,6 +1,8 @@
 """The optax loop: a few steps lower the loss, K starts in one program equal K separate optimisations,
 non-finite steps are skipped, resume is bit-for-bit."""
 
+import re
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -61,16 +63,21 @@ def test_resume_is_bit_for_bit(tiny_problem, tmp_path):
 
 
 def test_non_finite_steps_are_skipped_and_never_written(tiny_problem):
+    """Five non-finite steps in a row stop training early, saying why, with the iterate untouched; the
+    checkpoint of the stop does not train again when resumed."""
     p = tiny_problem
+    saved = []
     with jax.enable_x64(True):
         bad = p.__class__(**{**p.__dict__, "data": p.data._replace(weights=p.data.weights.at[0].set(jnp.nan))})
         opt = _opt(p)
-        st = init_state(opt, p.u0)
-        with pytest.raises(ValueError, match=r"with 0% of the training runs crashed.*learning_rate"):
-            train(st, opt, bad, 10, 1.0, 0, 2, stream=None)
-    assert st.skipped == [0, 1, 2, 3, 4]
-    for a, b in zip(jax.tree_util.tree_leaves(st.u), jax.tree_util.tree_leaves(p.u0), strict=True):
-        assert np.array_equal(np.asarray(a), np.asarray(b))
+        st = train(init_state(opt, p.u0), opt, bad, 10, 1.0, 0, 2, checkpoint=saved.append, checkpoint_every=3,
+                   stream=None)
+        assert st.skipped == [0, 1, 2, 3, 4] and st.step == 5 and saved[-1] is st
+        assert re.fullmatch(r"training stopped at step 5 of 10: .*with 0% of the training runs crashed.*"
+                            r"learning_rate.*", st.info["stopped"])
+        for a, b in zip(jax.tree_util.tree_leaves(st.u), jax.tree_util.tree_leaves(p.u0), strict=True):
+            assert np.array_equal(np.asarray(a), np.asarray(b))
+        assert train(st, opt, bad, 10, 1.0, 0, 2, stream=None).step == 5
 
 
 @pytest.mark.parametrize("kw, match", [({"name": "adamx"}, "optimizer.name"), ({"name": "sgd", "learning_rate": -1.0},
