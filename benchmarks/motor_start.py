@@ -98,8 +98,10 @@ def main():
         centre = {name: gains[name][best] for name in NAMES}
         print(f"stage {len(out['stages'])}: {n} sets, {out['stages'][-1]['held']} held every requirement, "
               f"{out['stages'][-1]['alive']} alive at 25 s; best smallest margin {mn[best]:.3f}")
-    t0 = time.time()
     top = np.argsort(-mn)[: min(128, int(np.sum(mn > 0)))]
+    if not len(top):
+        raise SystemExit(f"no set of stage 2 holds paper-motor4 at filter_wn {a.filter_wn:g}: nothing to write")
+    t0 = time.time()
     held = (on_training_runs(gains, top, a.filter_wn) > 0).sum(1)
     keep = int(top[np.lexsort((mn[top], held))[-1]])  # most training runs held, then the larger margin
     out["stages"].append({"sets": len(top), "training_runs_held": {"kept": int(held.max()), "median": float(

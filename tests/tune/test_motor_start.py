@@ -1,8 +1,10 @@
 """The shipped tune configs load, and the motor config's start flies paper-motor4 on the motors."""
 
+import numpy as np
 import pytest
 
 from quadftc_jax import Params, scenarios
+from quadftc_jax.config import load_toml
 from quadftc_jax.requirements import run_margins
 from quadftc_jax.sim import simulate
 from quadftc_jax.tune import tconfig
@@ -23,6 +25,8 @@ def test_the_motor_start_flies_paper_motor4_with_every_requirement_held():
     tc = tconfig.load("sweeps/tune_motors.toml", None)
     cfg, scen = tc.cfg, scenarios.get("paper-motor4")
     assert (cfg.actuators, cfg.motor_lag, cfg.horizon, cfg.filter_wn) == ("motors", True, 25.0, 10.0)
+    run_scen, _, run_cfg, _ = load_toml("sweeps/paper_motor4.toml")  # the run config for `quadftc simulate`
+    assert run_cfg == cfg and np.array_equal(run_scen.motor_fault.severity, scen.motor_fault.severity)
     start = run_margins(simulate(scen, tc.params, cfg, key=0), scen, tc.params, cfg)
     assert start["held"] and start["margin_min"] > 0.3, start
     paper = run_margins(simulate(scen, Params.paper(), cfg, key=0), scen, Params.paper(), cfg)
