@@ -10,6 +10,7 @@ from quadftc_jax.cli import main
 from quadftc_jax.config import load_gains, read_toml
 from quadftc_jax.params import Params
 from quadftc_jax.tune.proof import dumps
+from quadftc_jax.tune.report import markdown
 
 from .conftest import TINY
 
@@ -43,6 +44,9 @@ def test_tune_writes_the_best_iterate_and_proves_it_by_campaign(tmp_path, capsys
     first = (out / "gains.toml").read_text()
     report_md = (out / "report.md").read_text()
     assert "McNemar" in report_md and "Wilson 95 %" in report_md
+    assert r["train"]["stopped"] is None and "stopped" not in report_md  # an early stop is said in bold
+    assert "\n**Training stopped at step 3 of 4: why.**\n" in markdown({**r, "train": {**r["train"], "stopped":
+                                                                                  "training stopped at step 3 of 4: why"}})
     assert main(["tune", str(cfg), "--out", str(out), "--starts", "2", "--resume"]) == 0  # finished: all reused
     assert (out / "gains.toml").read_text() == first
     assert "resuming" in capsys.readouterr().out
