@@ -51,8 +51,9 @@ def test_rk4_error_falls_16x_when_dt_halves(scan):
 
 def test_rk4_scan_flies_the_run_of_the_unrolled_stages():
     """``rk4 = "scan"`` (the stages as one lax.scan: one run under "auto", the tuner's and the worst-case
-    search's gradients) is the same integrator: in float64 the paper run's records agree with the unrolled stages' to rounding.
-    (log_every 1, the other block form: tests/test_bench.py, bench's gradient loss against unrolled runs.)"""
+    search's gradients) is the same integrator: in float64 the paper run's records agree with the unrolled
+    stages' to rounding. (log_every 1, the other block form: tests/test_bench.py, bench's gradient loss
+    against unrolled runs.)"""
     cfg = SimConfig(horizon=1.0, log_every=10, dtype="float64", rk4="unrolled")
     a = simulate(scenarios.paper(), config=cfg, key=0)
     b = simulate(scenarios.paper(), config=replace(cfg, rk4="scan"), key=0)

@@ -52,7 +52,8 @@ def terms(rec, ppf, horizon: float, spec: ObjectiveSpec, margin):
     # diverging run's cost stays finite (its errors would overflow float32 before the state does)
     finite = jnp.all(jnp.isfinite(jnp.concatenate([rec.e_pos, rec.e_att, rec.U_R, rec.Uz[:, None]], 1)), 1)
     upright = jnp.max(jnp.abs(rec.att[:, :2]), -1) <= TILT_LIMIT
-    inside = jnp.max(ratio(ppf, rec.e_pos, rec.mu), -1) < 1.0  # False where non-finite
+    r_all = ratio(ppf, rec.e_pos, rec.mu)  # (T, 3)
+    inside = jnp.max(r_all, -1) < 1.0  # False where non-finite
     live = jax.lax.cummin((rec.alive & finite & upright & inside).astype(jnp.int32)) > 0
     keep = lambda x: jnp.where(live.reshape((-1,) + (1,) * (x.ndim - 1)), x, 0.0)
     e_pos, e_att, U_R, Uz = keep(rec.e_pos), keep(rec.e_att), keep(rec.U_R), keep(rec.Uz)
@@ -62,7 +63,7 @@ def terms(rec, ppf, horizon: float, spec: ObjectiveSpec, margin):
     both = (live[1:] & live[:-1])[:, None]
     chatter = (jnp.sum(jnp.where(both, jnp.abs(jnp.diff(U_R, axis=0)), 0.0))
                + jnp.sum(jnp.where(both[:, 0], jnp.abs(jnp.diff(Uz)), 0.0))) / horizon
-    r = jnp.where(live[:, None], ratio(ppf, e_pos, rec.mu), 1.0)
+    r = jnp.where(live[:, None], r_all, 1.0)
     r0 = spec.ppf_start
     barrier = jnp.mean(jnp.sum(jax.nn.relu(r - r0) ** 2, -1)) / (1.0 - r0) ** 2
     crashed = ~jnp.all(live)
