@@ -130,13 +130,13 @@ def train(st: TrainState, opt, problem, steps: int, eps_start: float, anneal_ste
     with the iterates validated so far (a resumed state that stopped does not train again).
     ``checkpoint(st)`` is called every ``checkpoint_every`` steps, at the end and at an early stop.
     A step of B runs at horizon h counts K B runs_per_grad h / H simulated runs of the final training
-    horizon H.
+    horizon H, on top of the runs of the screen that chose the starts (``problem.screen_runs``).
     """
     update = jax.jit(jax.vmap(lambda u, s, g: opt.update(g, s, u)))
     K = problem.K
     consecutive = np.zeros(K, int)
     H = problem.cfg_train_final.horizon
-    runs = st.history[-1]["runs"] if st.history else 0.0
+    runs = st.history[-1]["runs"] if st.history else problem.screen_runs
     while st.step < steps and "stopped" not in st.info:
         k = st.step
         t0 = time.perf_counter()

@@ -3,7 +3,7 @@
 Terms of one run (time means over the logged samples, so they compare across horizons; from the sample
 where a run crashes on, its samples count as zero, so the cost of a diverging run stays finite):
   0 pos     mean_t w(t) |e_pos|^2 [m^2]                 w(t) = (p + 1)(t/H)^p, p = ``time_power`` (0: flat)
-  1 att     mean_t w(t) |e_att|^2 [rad^2]
+  1 att     mean_t w(t) |e_att|^2 [rad^2]               (pos, att: the samples t >= ``track_from`` [s] only)
   2 effort  mean_t |U_R|^2 [N^2 m^2]
   3 chatter (sum_t |dU_R| + |dUz|) / H, the total variation of the inputs per second [N m/s, N/s]
   4 ppf     mean_t sum_axes relu(r - r0)^2 / (1 - r0)^2, r = |e|/(kappa mu) (1 at the funnel edge)
@@ -39,6 +39,7 @@ class ObjectiveSpec(NamedTuple):
     cvar_frac: float = 0.25  # CVaR: mean of the worst ceil(frac * B) runs
     margin_goal: float = 0.5  # the margin term pays below this smallest requirement margin
     margin_temp: float = 0.02  # soft-min temperature of the smooth margins (margin units)
+    track_from: float = 0.0  # [s] pos and att average the samples from this time on (metrics.RMS_FROM: the RMS)
 
 
 def terms(rec, ppf, horizon: float, spec: ObjectiveSpec, margin):
@@ -57,8 +58,13 @@ def terms(rec, ppf, horizon: float, spec: ObjectiveSpec, margin):
     live = jax.lax.cummin((rec.alive & finite & upright & inside).astype(jnp.int32)) > 0
     keep = lambda x: jnp.where(live.reshape((-1,) + (1,) * (x.ndim - 1)), x, 0.0)
     e_pos, e_att, U_R, Uz = keep(rec.e_pos), keep(rec.e_att), keep(rec.U_R), keep(rec.Uz)
-    pos = jnp.mean(w * jnp.sum(e_pos**2, -1))
-    att = jnp.mean(w * jnp.sum(e_att**2, -1))
+    if spec.track_from > 0.0:  # the tracking window: the samples t >= track_from
+        win = (t >= spec.track_from).astype(t.dtype)
+        tmean = lambda x: jnp.sum(win * x) / jnp.maximum(jnp.sum(win), 1.0)
+    else:
+        tmean = jnp.mean
+    pos = tmean(w * jnp.sum(e_pos**2, -1))
+    att = tmean(w * jnp.sum(e_att**2, -1))
     effort = jnp.mean(jnp.sum(U_R**2, -1))
     both = (live[1:] & live[:-1])[:, None]
     chatter = (jnp.sum(jnp.where(both, jnp.abs(jnp.diff(U_R, axis=0)), 0.0))

@@ -13,8 +13,10 @@ from ..campaign import sampling
 from ..params import SimConfig
 from ..pytree import cast_floats, replace
 from .engine import Batch, Data, evaluate, stack_gains
-from .objective import TERMS
+from .objective import TERMS, aggregate
 from .reparam import _u, check_bounds, gains_from_z, to_gains, z_from_gains
+
+FINALISTS = 4  # per start: the screen's best 4 K gain sets by training cost are flown on the validation set
 from .tconfig import TuneConfig
 
 
@@ -46,6 +48,12 @@ class Problem:
     data: Data
     u0: dict  # unconstrained coordinates of the K starts, leading (K,)
     bounds: dict  # free gain -> (lo, hi) float64 arrays
+    screen: dict | None = None  # the random screen that chose the starts (train.screen > 0), for the report
+
+    @property
+    def screen_runs(self) -> float:
+        """Simulated runs (of the final training horizon) the screen spent: the gradient method's budget at step 0."""
+        return float(self.screen["runs"]) if self.screen else 0.0
 
     @property
     def n_runs(self) -> int:
@@ -86,6 +94,11 @@ class Problem:
             g = gains_from_z(f64(z), f64(self.tc.params.nftsm), f64(self.bounds))
             return jax.tree_util.tree_map(lambda x: np.asarray(x, np.float64), g)
 
+    def agg(self, costs: np.ndarray) -> np.ndarray:
+        """(G,) aggregate (mean or CVaR) of (G, B) run costs, in float64 whatever the simulation dtype."""
+        with jax.enable_x64(True):
+            return np.asarray(jax.vmap(lambda c: aggregate(c, self.spec))(jnp.asarray(costs, jnp.float64)), np.float64)
+
     def run(self, gains: list, batch: Batch, cfg: SimConfig):
         """Forward evaluation (EvalOut, (G, B) arrays) of G gain sets on every run of ``batch``."""
         with jax.enable_x64(self.cfg_full.dtype == "float64"):
@@ -103,6 +116,41 @@ def _starts(tc: TuneConfig, bounds: dict, K: int) -> dict:
         zs.append({n: np.clip(v + tc.train["start_spread"] * rng.standard_normal(v.shape), 0.02, 0.98)
                    for n, v in z0.items()})
     return {n: np.stack([_u(z[n]) for z in zs]) for n in tc.free}
+
+
+def _grouped(rng, z0: dict) -> dict:
+    """Box coordinates of one screened gain set: for each free gain one uniform z in [0.02, 0.98] for the
+    position channels (x, y, z) and one for the attitude channels (c: one for its three axes)."""
+    out = {}
+    for n, v in z0.items():
+        group = (np.arange(v.shape[-1]) >= 3).astype(int)
+        out[n] = rng.uniform(0.02, 0.98, 2)[group]
+    return out
+
+
+def _screen(p: Problem) -> tuple[dict, dict]:
+    """(u of the K starts, the screen's record): ``train.screen`` random gain sets (``_grouped``) and the
+    initial gains fly the training runs (deployed sign, final training horizon); the best FINALISTS K by
+    training cost fly the validation set, and the best K of those by validation cost are the starts. Every
+    run counts in the gradient method's budget (in runs of the final training horizon)."""
+    tc, K = p.tc, p.K
+    n = int(tc.train["screen"])
+    rng = np.random.default_rng(np.random.SeedSequence([int(tc.train_spec.seed), n]))
+    z0 = z_from_gains(tc.params.nftsm, tc.free, p.bounds)
+    zs = [z0] + [_grouped(rng, z0) for _ in range(n)]
+    gains = [p.gains_z(z) for z in zs]
+    finite = lambda c: np.where(np.isfinite(c), c, np.inf)
+    tr = finite(p.agg(p.run(gains, p.train, p.cfg_train_final).costs))
+    top = np.argsort(tr, kind="stable")[: FINALISTS * K]
+    val = finite(p.agg(p.run([gains[i] for i in top], p.val, p.cfg_full).costs))
+    pick = top[np.argsort(val, kind="stable")[:K]]
+    H = p.cfg_train_final.horizon
+    runs = len(zs) * p.n_runs + len(top) * p.val.n * p.cfg_full.horizon / H
+    fin = lambda x: float(x) if np.isfinite(x) else None
+    record = {"sets": n, "finalists": len(top), "runs": runs, "initial_train": fin(tr[0]),
+              "best_train": fin(tr[top[0]]), "initial_is_finalist": bool(0 in top),
+              "starts": [{"set": int(i), "train": fin(tr[i]), "validation": fin(val[list(top).index(i)])} for i in pick]}
+    return {k: np.stack([_u(zs[i][k]) for i in pick]) for k in tc.free}, record
 
 
 def build(tc: TuneConfig) -> Problem:
@@ -134,4 +182,7 @@ def build(tc: TuneConfig) -> Problem:
         norm = np.ones(len(TERMS))
         norm[:4] = np.maximum(base_terms[:4], 1e-12)
         p.data = data._replace(norm=jnp.asarray(norm, dtype))
+        if int(tc.train["screen"]):
+            u0, p.screen = _screen(p)
+            p.u0 = {k: jnp.asarray(v, dtype) for k, v in u0.items()}
     return p

@@ -66,7 +66,7 @@ def summarise(p, st, baselines: dict, pair: dict, held_cost: np.ndarray, wall_s:
         "train": {"n": p.n_runs, "starts": p.K, "stages": [[s, c.horizon] for s, c in p.stages],
                   "mission_horizon_s": p.cfg_full.horizon, "sign": p.stages[-1][1].sign,
                   "pow_eps": p.stages[-1][1].pow_eps, "remat": p.stages[-1][1].remat, "steps": st.step,
-                  "stopped": st.info.get("stopped"), "skipped_steps": st.skipped,
+                  "stopped": st.info.get("stopped"), "skipped_steps": st.skipped, "screen": p.screen,
                   "dropped_runs_total": int(sum(sum(h["bad_runs"]) for h in st.history)),
                   "initial_loss": st.history[0]["loss"], "final_loss": st.history[-1]["loss"],
                   "points": st.info["points"], "norm": st.info["norm"],
@@ -77,7 +77,8 @@ def summarise(p, st, baselines: dict, pair: dict, held_cost: np.ndarray, wall_s:
         "budget": {"rule": "one simulated run = one closed-loop forward rollout of the final training horizon; a "
                            "gradient of B runs at horizon h counts B x runs_per_gradient x h / H runs "
                            "(runs_per_gradient = ceil(gradient time / forward time) measured in this run on the same "
-                           "batch, or the configured number); checkpoint evaluations are not counted",
+                           "batch, or the configured number); the screen's runs (training and validation) are "
+                           "counted from step 0; checkpoint evaluations are not counted",
                    "runs_per_gradient": st.info["runs_per_gradient"], "gradient_runs": budget},
         "timing": st.info["timing"],
         "baselines": comparison,
@@ -101,6 +102,13 @@ def _g(x, fmt="{:.4g}"):
     return "-" if x is None else fmt.format(x)
 
 
+def _screen_line(sc: dict) -> str:
+    st = "; ".join(f"set {x['set']} (training {_g(x['train'])}, validation {_g(x['validation'])})" for x in sc["starts"])
+    return (f"Screen: {sc['sets']} random gain sets and the initial gains flew the training runs (initial "
+            f"{_g(sc['initial_train'])}, best {_g(sc['best_train'])}); the best {sc['finalists']} flew the validation "
+            f"set; starts: {st} (set 0: the initial gains); {sc['runs']:.0f} runs, counted in the budget.")
+
+
 def markdown(r: dict) -> str:
     t, v, tm, h, tg = r["train"], r["validation"], r["timing"], r["heldout"], r["targets"]
     pr = h["paired"]
@@ -111,6 +119,7 @@ def markdown(r: dict) -> str:
              f"steps with a skipped start {len(t['skipped_steps'])}, runs dropped for a non-finite gradient "
              f"{t['dropped_runs_total']}."), "",
              *([f"**{t['stopped'][0].upper()}{t['stopped'][1:]}.**", ""] if t.get("stopped") else []),
+             *([_screen_line(t["screen"]), ""] if t.get("screen") else []),
              (f"Validation ({v['n']} runs, {v['horizon_s']} s, deployed sign): initial {_g(v['initial'])}, best "
              f"{_g(v['best'])} at step {v['best_step']} (start {v['best_start']}); the best iterate is written to "
              "gains.toml."), "",

@@ -20,7 +20,6 @@ from . import proof
 from .engine import loss_and_grad
 from .gradient_free import cmaes, tpe
 from .loop import init_state, load_checkpoint, make_optimizer, save_checkpoint, train
-from .objective import aggregate
 from .problem import Problem, batch_of, build, cast_batch
 from .reparam import GAIN_FIELDS, z_from_gains
 from .report import summarise, write_report
@@ -60,21 +59,15 @@ def measure(p: Problem) -> dict:
             "grad_output_bytes": int(getattr(mem, "output_size_in_bytes", 0)), "peak_rss_bytes": int(peak_rss)}
 
 
-def _agg(costs: np.ndarray, p: Problem) -> np.ndarray:
-    """(G,) aggregate (mean or CVaR) of (G, B) run costs, in float64 whatever the simulation dtype."""
-    with jax.enable_x64(True):
-        return np.asarray(jax.vmap(lambda c: aggregate(c, p.spec))(jnp.asarray(costs, jnp.float64)), np.float64)
-
-
 def _checkpoint_points(p: Problem, st):
     """Validation and training cost of every start's current iterate; keeps the best by validation."""
     gains = [p.gains({n: np.asarray(v)[k] for n, v in st.u.items()}) for k in range(p.K)]
     val = p.run(gains, p.val, p.cfg_full)
-    vc = _agg(val.costs, p)
-    tr = _agg(p.run(gains, p.train, p.cfg_train_final).costs, p)
+    vc = p.agg(val.costs)
+    tr = p.agg(p.run(gains, p.train, p.cfg_train_final).costs)
     ok = np.where(np.isfinite(vc), vc, np.inf)
     k = int(np.argmin(ok))
-    point = {"step": st.step, "runs": st.history[-1]["runs"] if st.history else 0.0,
+    point = {"step": st.step, "runs": st.history[-1]["runs"] if st.history else p.screen_runs,
              "validation": [float(x) if np.isfinite(x) else None for x in vc],
              "validation_success": np.mean(val.margin_min > 0, axis=1).tolist(),
              "train": [float(x) if np.isfinite(x) else None for x in tr]}
@@ -95,7 +88,15 @@ def tune(config_path: str, out: str, resume: bool = False, starts: int | None = 
 def _tune(tc: TuneConfig, config_path: str, out: str, resume: bool, stream) -> dict:
     os.makedirs(out, exist_ok=True)
     t_start = time.perf_counter()
+    if tc.train["screen"]:
+        _say(stream, f"screening {tc.train['screen']} random gain sets and the initial gains on the {tc.train['n']} "
+                     f"training runs, then the best on the {tc.val_spec.runs} validation runs ...")
     p = build(tc)
+    if p.screen:
+        g = lambda v: "-" if v is None else f"{v:.4g}"
+        sc = p.screen
+        _say(stream, "starts: " + ", ".join(f"set {x['set']} (validation {g(x['validation'])})" for x in sc["starts"])
+             + f"; training cost of the initial gains {g(sc['initial_train'])}, best screened {g(sc['best_train'])}")
     o = tc.optimizer
     opt = make_optimizer(o["name"], o["learning_rate"], o["schedule"], o["steps"], o["clip_norm"])
     steps = int(o["steps"])
@@ -166,7 +167,7 @@ def _baselines(p: Problem, tc: TuneConfig, budget_runs: float, out: str, stream)
 
     def many(zs):
         gains = [p.gains_z(z) for z in zs]
-        return _agg(p.run(gains, p.train, p.cfg_train_final).costs, p)
+        return p.agg(p.run(gains, p.train, p.cfg_train_final).costs)
 
     gf = tc.gradient_free
     methods = {}
@@ -183,7 +184,7 @@ def _baselines(p: Problem, tc: TuneConfig, budget_runs: float, out: str, stream)
         hist = [(k, c, b if np.isfinite(b) else None) for k, c, b in hist]
         methods[m] = {"gains": {n: np.asarray(getattr(g, n)).tolist() for n in GAIN_FIELDS}, "history": hist,
                       "n_evals": len(hist), "runs": len(hist) * p.n_runs, "wall_s": time.perf_counter() - t0,
-                      "final_train_cost": hist[-1][2], "validation": float(_agg(val.costs, p)[0]),
+                      "final_train_cost": hist[-1][2], "validation": float(p.agg(val.costs)[0]),
                       "validation_success": float(np.mean(val.margin_min > 0))}
     results.write_json(path, {"key": key, "methods": methods})
     return methods

@@ -112,7 +112,7 @@ def from_dict(d: dict, starts: int | None = None) -> TuneConfig:
         d = {**d, "train": {**(d.get("train") or {}), "starts": starts}} if isinstance(d.get("train", {}), dict) else d
     train = _table(d, "train", {"n": 16, "horizon": 0.0, "curriculum": [], "sign": "tanh", "pow_eps": 1e-4,
                                 "remat": "block", "rk4": "scan", "eps_start": 3.0, "anneal_frac": 0.5, "eval_every": 5, "chunk": 16,
-                                "starts": 1, "start_spread": 0.15})
+                                "starts": 1, "start_spread": 0.15, "screen": 0})
     val = _table(d, "validation", {"n": 16, "seed": 1})
     heldout = _table(d, "heldout", {"runs": 512, "seed": 2, "chunk": 0, "vary": {}})
     c = d.get("campaign", {})
@@ -149,6 +149,12 @@ def from_dict(d: dict, starts: int | None = None) -> TuneConfig:
     number(train["chunk"], "train.chunk", 1, MAX_TUNE_RUNS, integer=True)
     number(train["starts"], "train.starts", 1, 1024, integer=True)
     number(train["start_spread"], "train.start_spread", 0.0, 1.0)
+    number(train["screen"], "train.screen", 0, 4096, integer=True)
+    if train["screen"] and "start_spread" in (d.get("train") or {}):
+        raise ConfigError("train.start_spread applies only without train.screen (the screen chooses the starts)")
+    if train["screen"] and train["screen"] + 1 < train["starts"]:
+        raise ConfigError(f"train.screen = {train['screen']} gives fewer gain sets than train.starts = "
+                          f"{train['starts']} (the screen flies train.screen sets and the initial gains)")
     number(heldout["chunk"], "heldout.chunk", 0, MAX_RUNS, integer=True, why="0 = the campaign's default")
     if heldout["chunk"] == 1:
         raise ConfigError("heldout.chunk = 1; a campaign chunk holds at least 2 runs (0 = the default)")
@@ -161,7 +167,8 @@ def from_dict(d: dict, starts: int | None = None) -> TuneConfig:
     if not (train["eps_start"] >= 1 and 0 <= train["anneal_frac"] <= 1 and train["pow_eps"] >= 0):
         raise ConfigError("train.eps_start must be >= 1, train.anneal_frac in [0, 1], train.pow_eps >= 0")
     obj = _table(d, "objective", {"weights": {}, "time_power": 0.0, "ppf_start": 0.8, "aggregate": "mean",
-                                  "cvar_frac": 0.25, "margin_goal": 0.5, "margin_temp": 0.02})
+                                  "cvar_frac": 0.25, "margin_goal": 0.5, "margin_temp": 0.02,
+                                  "track_from": 0.0})
     w = obj["weights"]
     if set(w) - set(TERMS):
         raise ConfigError(f"objective.weights: unknown term(s) {sorted(set(w) - set(TERMS))}; terms: {TERMS}")
@@ -174,8 +181,13 @@ def from_dict(d: dict, starts: int | None = None) -> TuneConfig:
         raise ConfigError("objective.cvar_frac must be in (0, 1], ppf_start in [0, 1), time_power >= 0")
     number(obj["margin_goal"], "objective.margin_goal", 0.0, 1.0)
     number(obj["margin_temp"], "objective.margin_temp", 0.0, 1.0, lo_open=True, why="the soft-min temperature")
+    shortest = min([*cur, h])
+    number(obj["track_from"], "objective.track_from", 0.0, why="s")
+    if obj["track_from"] >= shortest:
+        raise ConfigError(f"objective.track_from = {obj['track_from']!r} s must be before the shortest training "
+                          f"horizon ({shortest:g} s): the tracking terms would average no sample")
     spec = ObjectiveSpec(float(obj["time_power"]), float(obj["ppf_start"]), obj["aggregate"], float(obj["cvar_frac"]),
-                         float(obj["margin_goal"]), float(obj["margin_temp"]))
+                         float(obj["margin_goal"]), float(obj["margin_temp"]), float(obj["track_from"]))
     opt = _table(d, "optimizer", {"name": "adam", "learning_rate": 0.05, "schedule": "cosine", "clip_norm": 1.0,
                                   "steps": 20, "checkpoint_every": 5})
     number(opt["clip_norm"], "optimizer.clip_norm", 0.0)

@@ -47,6 +47,12 @@ def test_tune_writes_the_best_iterate_and_proves_it_by_campaign(tmp_path, capsys
     assert r["train"]["stopped"] is None and "stopped" not in report_md  # an early stop is said in bold
     assert "\n**Training stopped at step 3 of 4: why.**\n" in markdown({**r, "train": {**r["train"], "stopped":
                                                                                   "training stopped at step 3 of 4: why"}})
+    sc = {"sets": 5, "finalists": 4, "runs": 18.0, "initial_train": 2.0, "best_train": 1.5,
+          "starts": [{"set": 3, "train": 1.5, "validation": 1.7}]}
+    assert r["train"]["screen"] is None and "Screen:" not in report_md
+    assert ("Screen: 5 random gain sets and the initial gains flew the training runs (initial 2, best 1.5); the best 4 "
+            "flew the validation set; starts: set 3 (training 1.5, validation 1.7)") in markdown(
+        {**r, "train": {**r["train"], "screen": sc}})
     assert main(["tune", str(cfg), "--out", str(out), "--starts", "2", "--resume"]) == 0  # finished: all reused
     assert (out / "gains.toml").read_text() == first
     assert "resuming" in capsys.readouterr().out

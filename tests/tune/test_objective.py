@@ -52,3 +52,15 @@ def test_a_crash_pays_and_zeroes_the_samples_from_it_on(case):
     assert t["crash"] == 1.0
     assert t["pos"] == pytest.approx(4 * 1e-4 / T)  # samples 0-3 only
     assert t["effort"] == pytest.approx(4 * 0.03 / T)
+
+
+def test_track_from_averages_the_tracking_terms_over_the_later_samples_only():
+    """objective.track_from = 0.5 s: pos is the mean of |e_pos|^2 over t >= 0.5 s (the campaign's RMS window),
+    a large start transient (samples 0-4) does not count; effort still averages every sample."""
+    e = np.full(T, 0.01, np.float32)
+    e[:5] = 0.5
+    ppf = Params.paper().ppf
+    spec = ObjectiveSpec(track_from=0.5)
+    t = dict(zip(TERMS, np.asarray(terms(_rec(e), ppf, 1.0, spec, jnp.float32(0.6))).tolist()))
+    assert t["pos"] == pytest.approx(1e-4) and t["effort"] == pytest.approx(0.03)
+    assert _terms(_rec(e))["pos"] == pytest.approx((5 * 0.25 + 5 * 1e-4) / T)

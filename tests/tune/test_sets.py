@@ -49,6 +49,9 @@ def _with(section, **kw):
     (_with("gains", initial={"k9": 1.0}), "gains.initial.k9"),
     (_with("gains", initial={"beta": 2.5}), "gains.initial"),
     (_with("gradient_free", methods=["nelder"]), "gradient_free.methods"),
+    (_with("objective", track_from=-1.0), "objective.track_from"),
+    (_with("objective", track_from=0.2), "objective.track_from"),  # the 0.2 s horizon: no sample left
+    ({**_with("train", curriculum=[0.1]), "objective": {"track_from": 0.15}}, "objective.track_from"),
     ({**TINY, "sample": {}}, "unknown section"),
 ])
 def test_bad_configs_are_refused_naming_the_field(d, match):
