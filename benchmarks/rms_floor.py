@@ -121,7 +121,7 @@ def line(spec, params, free, target: dict, runs: int, chunk: int, out: str) -> N
     ax2.set_ylabel(f"runs of {runs}")
     h1, l1 = ax.get_legend_handles_labels()
     h2, l2 = ax2.get_legend_handles_labels()
-    ax.legend(h1 + h2, l1 + l2, loc="center left", fontsize=8)
+    ax.legend(h1 + h2, l1 + l2, loc="center right", fontsize=8)  # the right half is free below the ratio
     fig.tight_layout()
     fig.savefig(os.path.join(out, "line.png"), dpi=120)
     print(f"-> {out}/line.json, {out}/line.png")

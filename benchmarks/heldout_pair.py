@@ -1,0 +1,67 @@
+"""The paired held-out proof of `quadftc tune` for any gain set: a tune config's held-out campaign flown with its
+initial gains and with GAINS (a gains file's [nftsm] table, or a gradient-free baseline's result in a tune
+folder's baselines.json), then paired run by run as report.md pairs the tuned gains (tune/proof.py), with the
+held-out mean cost (deployed sign).
+
+    python benchmarks/heldout_pair.py sweeps/tune_paper_long.toml RUN_DIR/baselines.json:cmaes [--out DIR]
+
+Writes DIR/heldout/{initial,tuned}/ (resumable campaigns) and DIR/pair.json; prints the headline numbers.
+"""
+
+import argparse
+import json
+import os
+import tomllib
+
+import jax
+import numpy as np
+
+from quadftc_jax.pytree import replace
+from quadftc_jax.tune import proof, tconfig
+from quadftc_jax.tune.problem import batch_of, build, cast_batch
+from quadftc_jax.tune.run import write_gains
+
+
+def gains_of(arg: str) -> dict:
+    """{field: values} of a gains file, or of ``baselines.json:METHOD``."""
+    if ":" in arg and arg.split(":")[0].endswith(".json"):
+        path, method = arg.rsplit(":", 1)
+        with open(path) as f:
+            return json.load(f)["methods"][method]["gains"]
+    with open(arg, "rb") as f:
+        return tomllib.load(f)["nftsm"]
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("config", help="a quadftc tune config")
+    ap.add_argument("gains", help="a gains TOML ([nftsm]) or BASELINES_JSON:METHOD (cmaes, tpe)")
+    ap.add_argument("--out", default="results/heldout_pair")
+    a = ap.parse_args()
+    raw = tconfig.read_toml(a.config)
+    # the held-out cost needs the normalisers only (initial gains on the training runs), not the screen
+    tc = tconfig.from_dict({**raw, "train": {k: v for k, v in raw.get("train", {}).items() if k != "screen"}})
+    g = gains_of(a.gains)
+    tuned = replace(tc.params.nftsm, **{k: np.asarray(v, float) for k, v in g.items()})
+    os.makedirs(a.out, exist_ok=True)
+    paths = {"initial": os.path.join(a.out, "initial_gains.toml"), "tuned": os.path.join(a.out, "gains.toml")}
+    write_gains(paths["initial"], tc.params.nftsm, f"the initial gains of {a.config}")
+    write_gains(paths["tuned"], tuned, f"the gains of {a.gains}")
+    with jax.enable_x64(tc.cfg.dtype == "float64"):
+        cols = proof.fly(tc.heldout_spec, os.path.join(a.out, "heldout"), paths, int(tc.heldout["chunk"]), True, True)
+        pair = proof.paired(cols["initial"], cols["tuned"])
+        p = build(tc)
+        held = cast_batch(batch_of(tc.heldout_spec, tc.params)[0], p.dtype)
+        cost = np.mean(p.run([tc.params.nftsm, tuned], held, p.cfg_full).costs, axis=1)
+    pair["mean_cost"] = {"initial": float(cost[0]), "tuned": float(cost[1]), "change": float(cost[1] / cost[0] - 1)}
+    with open(os.path.join(a.out, "pair.json"), "w") as f:
+        json.dump({"config": a.config, "gains": a.gains, **pair}, f, indent=1, default=float)
+    s, r = pair["success"], pair["rms_pos_norm_m"]
+    print(f"success {s['initial']['rate']:.1%} -> {s['tuned']['rate']:.1%} (McNemar p = {pair['mcnemar']['mcnemar_p']:.3g}); "
+          f"RMS {1e3 * r['initial_mean']:.2f} -> {1e3 * r['tuned_mean']:.2f} mm ({r['ratio_initial_over_tuned']:.2f}x); "
+          f"crashes {pair['crashes']['initial']} -> {pair['crashes']['tuned']}; mean cost "
+          f"{pair['mean_cost']['change']:+.1%}; -> {a.out}/pair.json")
+
+
+if __name__ == "__main__":
+    main()
