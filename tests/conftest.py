@@ -13,11 +13,15 @@ def pytest_configure(config):
     """One persistent XLA compilation cache per test session, in a fresh folder shared by the xdist workers
     and every process the tests start (CLI clients, Ray nodes inherit the variable): a program that several
     test files compile, each through its own jit, is compiled once and loaded by the others (the same
-    executable, so no result changes; the suite on 2 cores: 11.1 -> 7.2 min)."""
+    executable, so no result changes; the suite on 2 cores: 11.1 -> 7.2 min). Every program is written, not
+    only those over 1 s of compile: the other worker then loads the small eager ones too (the suite: 450 ->
+    420 s, 13.9 -> 12.8 min of CPU, back to back)."""
     if not hasattr(config, "workerinput"):  # the controller, or the only process: before the workers start
         config.xla_cache_dir = tempfile.mkdtemp(prefix="quadftc-xla-cache-")
         os.environ["JAX_COMPILATION_CACHE_DIR"] = config.xla_cache_dir
+        os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"  # inherited by the processes tests start
     jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 
 
 def pytest_unconfigure(config):

@@ -1,10 +1,8 @@
 """Shared fixtures: one small campaign config and its reference results (computed once per session). The
 campaign machinery does not depend on the controller: ASMC, which compiles about twice as fast as ANFTSMC."""
 
-import contextlib
 import os
 
-import jax
 import pytest
 
 from quadftc_jax import campaign
@@ -48,26 +46,12 @@ def cfg(tmp_path_factory):
     return str(p)
 
 
-@contextlib.contextmanager
-def writing_to(cache: dict):
-    """Meanwhile this process writes every program, not only those over 1 s of compile, to the session's
-    persistent cache (``xla_cache``, tests/conftest.py), as the fresh processes it serves do."""
-    assert jax.config.jax_compilation_cache_dir == cache["JAX_COMPILATION_CACHE_DIR"]
-    old = jax.config.jax_persistent_cache_min_compile_time_secs
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)  # read at every write
-    try:
-        yield
-    finally:
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", old)
-
-
 @pytest.fixture(scope="session")
 def reference(cfg, xla_cache, tmp_path_factory):
     """(results folder, runs.csv text, summary) of the campaign of ``cfg`` in chunks of 8 (flown as 16 runs):
-    its programs are those of the CLI and Ray clients of test_run.py and test_ray.py (written to ``xla_cache``)."""
+    its programs are those of the CLI and Ray clients of test_run.py and test_ray.py (written to the session's cache, ``xla_cache``)."""
     out = str(tmp_path_factory.mktemp("ref"))
-    with writing_to(xla_cache):
-        s = campaign.run(campaign.load(cfg), out, config_path=cfg, chunk=8, progress=False)
+    s = campaign.run(campaign.load(cfg), out, config_path=cfg, chunk=8, progress=False)
     with open(os.path.join(out, "runs.csv")) as f:
         return out, f.read(), s
 

@@ -8,7 +8,7 @@ from quadftc_jax.campaign.execute import run_chunk
 from quadftc_jax.params import Params
 
 
-@pytest.mark.usefixtures("reference")  # flown first, so that it compiles (and caches, conftest.writing_to) the chunk
+@pytest.mark.usefixtures("reference")  # flown first, so that it compiles (and caches, tests/conftest.py) the chunk
 def test_varied_gains_batched_give_the_shared_numbers_when_every_run_draws_the_same_value():
     """ASMC's lam varied over a one-value choice (the paper's 1.7): asmc goes batched, yet every metric is
     the one of the campaign that varies nothing (all params shared), to float32 rounding. The shared chunk is
