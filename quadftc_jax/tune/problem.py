@@ -15,9 +15,9 @@ from ..pytree import cast_floats, replace
 from .engine import Batch, Data, evaluate, stack_gains
 from .objective import TERMS, aggregate
 from .reparam import _u, check_bounds, gains_from_z, to_gains, z_from_gains
+from .tconfig import TuneConfig
 
 FINALISTS = 4  # per start: the screen's best 4 K gain sets by training cost are flown on the validation set
-from .tconfig import TuneConfig
 
 
 def batch_of(spec, params) -> tuple[Batch, dict]:
