@@ -17,9 +17,10 @@ import jax
 import numpy as np
 
 from quadftc_jax.pytree import replace
-from quadftc_jax.tune import proof, tconfig
-from quadftc_jax.tune.problem import batch_of, build, cast_batch
-from quadftc_jax.tune.run import write_gains
+from quadftc_jax.tables import read_toml
+from quadftc_jax.tune import tconfig
+from quadftc_jax.tune.problem import build
+from quadftc_jax.tune.run import prove, write_gains
 
 
 def gains_of(arg: str) -> dict:
@@ -38,27 +39,24 @@ def main():
     ap.add_argument("gains", help="a gains TOML ([nftsm]) or BASELINES_JSON:METHOD (cmaes, tpe)")
     ap.add_argument("--out", default="results/heldout_pair")
     a = ap.parse_args()
-    raw = tconfig.read_toml(a.config)
+    raw = read_toml(a.config)
     # the held-out cost needs the normalisers only (initial gains on the training runs), not the screen
     tc = tconfig.from_dict({**raw, "train": {k: v for k, v in raw.get("train", {}).items() if k != "screen"}})
     g = gains_of(a.gains)
     tuned = replace(tc.params.nftsm, **{k: np.asarray(v, float) for k, v in g.items()})
     os.makedirs(a.out, exist_ok=True)
-    paths = {"initial": os.path.join(a.out, "initial_gains.toml"), "tuned": os.path.join(a.out, "gains.toml")}
-    write_gains(paths["initial"], tc.params.nftsm, f"the initial gains of {a.config}")
-    write_gains(paths["tuned"], tuned, f"the gains of {a.gains}")
+    write_gains(os.path.join(a.out, "initial_gains.toml"), tc.params.nftsm, f"the initial gains of {a.config}")
+    write_gains(os.path.join(a.out, "gains.toml"), tuned, f"the gains of {a.gains}")
     with jax.enable_x64(tc.cfg.dtype == "float64"):
-        cols = proof.fly(tc.heldout_spec, os.path.join(a.out, "heldout"), paths, int(tc.heldout["chunk"]), True, True)
-        pair = proof.paired(cols["initial"], cols["tuned"])
-        p = build(tc)
-        held = cast_batch(batch_of(tc.heldout_spec, tc.params)[0], p.dtype)
-        cost = np.mean(p.run([tc.params.nftsm, tuned], held, p.cfg_full).costs, axis=1)
+        pair, costs = prove(build(tc), tuned, a.out, True, True)
+    cost = np.mean(costs, axis=1)
     pair["mean_cost"] = {"initial": float(cost[0]), "tuned": float(cost[1]), "change": float(cost[1] / cost[0] - 1)}
     with open(os.path.join(a.out, "pair.json"), "w") as f:
         json.dump({"config": a.config, "gains": a.gains, **pair}, f, indent=1, default=float)
     s, r = pair["success"], pair["rms_pos_norm_m"]
+    g = lambda v, scale=1.0: "-" if v is None else f"{scale * v:.2f}"  # None: no sample after metrics.RMS_FROM
     print(f"success {s['initial']['rate']:.1%} -> {s['tuned']['rate']:.1%} (McNemar p = {pair['mcnemar']['mcnemar_p']:.3g}); "
-          f"RMS {1e3 * r['initial_mean']:.2f} -> {1e3 * r['tuned_mean']:.2f} mm ({r['ratio_initial_over_tuned']:.2f}x); "
+          f"RMS {g(r['initial_mean'], 1e3)} -> {g(r['tuned_mean'], 1e3)} mm ({g(r['ratio_initial_over_tuned'])}x); "
           f"crashes {pair['crashes']['initial']} -> {pair['crashes']['tuned']}; mean cost "
           f"{pair['mean_cost']['change']:+.1%}; -> {a.out}/pair.json")
 

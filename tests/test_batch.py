@@ -50,8 +50,8 @@ def test_shared_leaves_give_the_numbers_of_broadcast_ones():
     every run, to float32 rounding (XLA may fold a shared value differently; the high-gain loop
     amplifies the 1-ulp differences; checked to 1e-3 of a field's scale). 5 runs in groups of 2 lanes.
     ASMC with RK4's stages scanned: the placement of shared leaves depends on neither, and the test takes
-    40 % of the time it took with ANFTSMC's unrolled stages (its four programs are most of it). (tests/campaign/test_execute.py
-    checks shared params beside a batched scenario.)"""
+    40 % of the time it took with ANFTSMC's unrolled stages (its four programs are most of it).
+    (tests/campaign/test_execute.py checks shared params beside a batched scenario.)"""
     cfg = replace(CFG, controller="asmc", rk4="scan")
     keys = jax.random.split(jax.random.key(3), B)
     p1 = cast_floats(Params.paper(), jnp.float32)

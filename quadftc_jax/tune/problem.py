@@ -143,13 +143,14 @@ def _screen(p: Problem) -> tuple[dict, dict]:
     tr = finite(p.agg(p.run(gains, p.train, p.cfg_train_final).costs))
     top = np.argsort(tr, kind="stable")[: FINALISTS * K]
     val = finite(p.agg(p.run([gains[i] for i in top], p.val, p.cfg_full).costs))
-    pick = top[np.argsort(val, kind="stable")[:K]]
+    order = np.argsort(val, kind="stable")[:K]  # positions in top of the K starts
+    pick = top[order]
     H = p.cfg_train_final.horizon
     runs = len(zs) * p.n_runs + len(top) * p.val.n * p.cfg_full.horizon / H
     fin = lambda x: float(x) if np.isfinite(x) else None
     record = {"sets": n, "finalists": len(top), "runs": runs, "initial_train": fin(tr[0]),
               "best_train": fin(tr[top[0]]), "initial_is_finalist": bool(0 in top),
-              "starts": [{"set": int(i), "train": fin(tr[i]), "validation": fin(val[list(top).index(i)])} for i in pick]}
+              "starts": [{"set": int(top[j]), "train": fin(tr[top[j]]), "validation": fin(val[j])} for j in order]}
     return {k: np.stack([_u(zs[i][k]) for i in pick]) for k in tc.free}, record
 
 

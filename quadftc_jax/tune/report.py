@@ -102,7 +102,8 @@ def _g(x, fmt="{:.4g}"):
     return "-" if x is None else fmt.format(x)
 
 
-def _screen_line(sc: dict) -> str:
+def screen_line(sc: dict) -> str:
+    """One sentence on the screen that chose the starts (report.md, and the CLI when it is done)."""
     st = "; ".join(f"set {x['set']} (training {_g(x['train'])}, validation {_g(x['validation'])})" for x in sc["starts"])
     return (f"Screen: {sc['sets']} random gain sets and the initial gains flew the training runs (initial "
             f"{_g(sc['initial_train'])}, best {_g(sc['best_train'])}); the best {sc['finalists']} flew the validation "
@@ -119,7 +120,7 @@ def markdown(r: dict) -> str:
              f"steps with a skipped start {len(t['skipped_steps'])}, runs dropped for a non-finite gradient "
              f"{t['dropped_runs_total']}."), "",
              *([f"**{t['stopped'][0].upper()}{t['stopped'][1:]}.**", ""] if t.get("stopped") else []),
-             *([_screen_line(t["screen"]), ""] if t.get("screen") else []),
+             *([screen_line(t["screen"]), ""] if t.get("screen") else []),
              (f"Validation ({v['n']} runs, {v['horizon_s']} s, deployed sign): initial {_g(v['initial'])}, best "
              f"{_g(v['best'])} at step {v['best_step']} (start {v['best_start']}); the best iterate is written to "
              "gains.toml."), "",

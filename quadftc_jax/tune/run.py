@@ -22,7 +22,7 @@ from .gradient_free import cmaes, tpe
 from .loop import init_state, load_checkpoint, make_optimizer, save_checkpoint, train
 from .problem import Problem, batch_of, build, cast_batch
 from .reparam import GAIN_FIELDS, z_from_gains
-from .report import summarise, write_report
+from .report import screen_line, summarise, write_report
 from .tconfig import TuneConfig, load
 
 
@@ -93,10 +93,7 @@ def _tune(tc: TuneConfig, config_path: str, out: str, resume: bool, stream) -> d
                      f"training runs, then the best on the {tc.val_spec.runs} validation runs ...")
     p = build(tc)
     if p.screen:
-        g = lambda v: "-" if v is None else f"{v:.4g}"
-        sc = p.screen
-        _say(stream, "starts: " + ", ".join(f"set {x['set']} (validation {g(x['validation'])})" for x in sc["starts"])
-             + f"; training cost of the initial gains {g(sc['initial_train'])}, best screened {g(sc['best_train'])}")
+        _say(stream, screen_line(p.screen))
     o = tc.optimizer
     opt = make_optimizer(o["name"], o["learning_rate"], o["schedule"], o["steps"], o["clip_norm"])
     steps = int(o["steps"])
@@ -137,15 +134,22 @@ def _tune(tc: TuneConfig, config_path: str, out: str, resume: bool, stream) -> d
     budget_runs = st.history[-1]["runs"]
     base = _baselines(p, tc, budget_runs, out, stream)
     _say(stream, f"held-out proof campaign: {tc.heldout_spec.runs} runs x {tc.cfg.horizon:g} s, initial and tuned gains")
-    cols = proof.fly(tc.heldout_spec, os.path.join(out, "heldout"),
-                     {"initial": os.path.join(out, "initial_gains.toml"), "tuned": os.path.join(out, "gains.toml")},
-                     int(tc.heldout["chunk"]), resume, stream is not None)
-    pair = proof.paired(cols["initial"], cols["tuned"])
-    held_cost = p.run([tc.params.nftsm, tuned], cast_batch(batch_of(tc.heldout_spec, tc.params)[0], p.dtype),
-                      p.cfg_full).costs
+    pair, held_cost = prove(p, tuned, out, resume, stream is not None)
     report = summarise(p, st, base, pair, held_cost, time.perf_counter() - t_start)
     write_report(out, report, st, base)
     return report
+
+
+def prove(p: Problem, tuned, out: str, resume: bool, progress: bool) -> tuple[dict, np.ndarray]:
+    """The held-out proof of ``tuned`` (NFTSMGains) against the initial gains, whose gains files are
+    out/gains.toml and out/initial_gains.toml: (``proof.paired`` of the two campaigns flown into out/heldout,
+    the (2, runs) held-out run costs with the deployed sign)."""
+    tc = p.tc
+    cols = proof.fly(tc.heldout_spec, os.path.join(out, "heldout"),
+                     {"initial": os.path.join(out, "initial_gains.toml"), "tuned": os.path.join(out, "gains.toml")},
+                     int(tc.heldout["chunk"]), resume, progress)
+    held = cast_batch(batch_of(tc.heldout_spec, tc.params)[0], p.dtype)
+    return proof.paired(cols["initial"], cols["tuned"]), p.run([tc.params.nftsm, tuned], held, p.cfg_full).costs
 
 
 def _baselines(p: Problem, tc: TuneConfig, budget_runs: float, out: str, stream) -> dict:

@@ -32,11 +32,10 @@ RUNS = 40
 @pytest.fixture(scope="session")
 def xla_cache():
     """Environment of the campaign tests' fresh processes (CLI clients, Ray nodes and their workers): the
-    session's persistent XLA compilation cache (tests/conftest.py), every program in it, so a program is
-    compiled by the first process that needs it and loaded by the others (the same executable: the results
-    do not change)."""
-    return {"JAX_COMPILATION_CACHE_DIR": os.environ["JAX_COMPILATION_CACHE_DIR"],
-            "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
+    session's persistent XLA compilation cache with every program written to it (tests/conftest.py sets both
+    variables), so a program is compiled by the first process that needs it and loaded by the others (the
+    same executable: the results do not change)."""
+    return {k: os.environ[k] for k in ("JAX_COMPILATION_CACHE_DIR", "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS")}
 
 
 @pytest.fixture(scope="session")

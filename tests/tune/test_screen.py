@@ -7,7 +7,7 @@ import pytest
 from quadftc_jax.config import ConfigError
 from quadftc_jax.tune import tconfig
 from quadftc_jax.tune.loop import init_state, make_optimizer, train
-from quadftc_jax.tune.problem import FINALISTS, build
+from quadftc_jax.tune.problem import FINALISTS, _grouped, build
 from quadftc_jax.tune.reparam import _u, z_from_gains
 
 from .conftest import TINY
@@ -29,11 +29,13 @@ def test_the_starts_are_the_best_screened_sets_by_validation_and_their_runs_are_
     np.testing.assert_allclose(p.agg(p.run(starts, p.val, p.cfg_full).costs),
                                [s["validation"] for s in sc["starts"]], rtol=1e-6)
     assert [s["validation"] for s in sc["starts"]] == sorted(s["validation"] for s in sc["starts"])
-    if any(s["set"] == 0 for s in sc["starts"]):  # set 0 is the initial gains
-        k = [s["set"] for s in sc["starts"]].index(0)
-        z0 = z_from_gains(p.tc.params.nftsm, p.tc.free, p.bounds)
+    # each start is the box point of the set it names (set i >= 1: the i-th draw of the screen's generator)
+    rng = np.random.default_rng(np.random.SeedSequence([int(p.tc.train_spec.seed), 5]))
+    z0 = z_from_gains(p.tc.params.nftsm, p.tc.free, p.bounds)
+    zs = [z0] + [_grouped(rng, z0) for _ in range(5)]
+    for k, s in enumerate(sc["starts"]):
         for n in p.tc.free:
-            np.testing.assert_allclose(np.asarray(p.u0[n])[k], _u(z0[n]), rtol=1e-9)
+            np.testing.assert_allclose(np.asarray(p.u0[n])[k], _u(zs[s["set"]][n]), rtol=1e-9)
     # the same config screens the same sets; step 0 of the budget is the screen's runs
     again = build(tconfig.from_dict(_with(screen=5)))
     assert again.screen == sc
