@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from quadftc_jax import bench, lanes
+from quadftc_jax.pytree import replace
 from quadftc_jax.sim import default_lanes
 from tests.test_batch import CFG, _mixed, run
 
@@ -21,11 +22,13 @@ def cache(tmp_path, monkeypatch):
 def test_lane_count_gives_bit_identical_records():
     """5 mixed runs (varied gains and scenarios) in groups of 2 (the last padded) and all 5 together:
     every Record field and the final state bit for bit (lanes 64 .. 1024 on 300 runs too, measured).
-    The grouped program is test_batch's (one compile when both files run in one process)."""
+    RK4's stages scanned: the same kernels as the unrolled stages, once (the two programs compile in
+    half the time), and the lane layout does not depend on it."""
     B = 5
     p, s = _mixed(B)
     keys = jax.random.split(jax.random.key(11), B)
-    outs = [jax.tree_util.tree_leaves(run(p, s, keys, CFG, n, (0, 0))) for n in (2, 0)]
+    cfg = replace(CFG, rk4="scan")
+    outs = [jax.tree_util.tree_leaves(run(p, s, keys, cfg, n, (0, 0))) for n in (2, 0)]
     for other in outs[1:]:
         for a, b in zip(outs[0], other, strict=True):
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b))

@@ -4,12 +4,14 @@ each stage, the K starting points and the normalisers."""
 from __future__ import annotations
 
 import dataclasses
+import json
+import os
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..campaign import sampling
+from ..campaign import results, sampling
 from ..params import SimConfig
 from ..pytree import cast_floats, replace
 from .engine import Batch, Data, evaluate, stack_gains
@@ -154,8 +156,29 @@ def _screen(p: Problem) -> tuple[dict, dict]:
     return {k: np.stack([_u(zs[i][k]) for i in pick]) for k in tc.free}, record
 
 
-def build(tc: TuneConfig) -> Problem:
-    """Sample the sets, cast to the simulation dtype, set up the curriculum and compute the normalisers."""
+def _cached_screen(p: Problem, path: str | None) -> tuple[dict, dict]:
+    """``_screen(p)``, kept in ``path`` (a tune folder's screen.json) under the config's fingerprint: a
+    resumed run reads the starts instead of flying the screen again (a file of another config, or one that
+    cannot be read, is flown again and replaced)."""
+    key = p.tc.fingerprint()
+    if path and os.path.exists(path):
+        try:
+            with open(path) as f:
+                d = json.load(f)
+            if d["fingerprint"] == key:
+                return {k: np.asarray(v) for k, v in d["u0"].items()}, d["record"]
+        except (OSError, ValueError, KeyError, TypeError):
+            pass
+    u0, record = _screen(p)
+    if path:
+        results.write_json(path, {"fingerprint": key, "u0": {k: np.asarray(v).tolist() for k, v in u0.items()},
+                                  "record": record})
+    return u0, record
+
+
+def build(tc: TuneConfig, screen_cache: str | None = None) -> Problem:
+    """Sample the sets, cast to the simulation dtype, set up the curriculum and compute the normalisers;
+    with ``train.screen``, fly the screen (or read it from ``screen_cache``, ``_cached_screen``)."""
     mission = tc.cfg
     h = float(tc.train["horizon"])
     smooth = {"sign": tc.train["sign"], "pow_eps": float(tc.train["pow_eps"]), "remat": tc.train["remat"]}
@@ -184,6 +207,6 @@ def build(tc: TuneConfig) -> Problem:
         norm[:4] = np.maximum(base_terms[:4], 1e-12)
         p.data = data._replace(norm=jnp.asarray(norm, dtype))
         if int(tc.train["screen"]):
-            u0, p.screen = _screen(p)
+            u0, p.screen = _cached_screen(p, screen_cache)
             p.u0 = {k: jnp.asarray(v, dtype) for k, v in u0.items()}
     return p

@@ -31,7 +31,8 @@ def gradient_curve(st) -> list:
     return [(pt["runs"], min((c for c in pt["train"] if c is not None), default=None)) for pt in st.info["points"]]
 
 
-def summarise(p, st, baselines: dict, pair: dict, held_cost: np.ndarray, wall_s: float) -> dict:
+def summarise(p, st, baselines: dict, pair: dict, held_cost: np.ndarray, wall_s: float, by: str = "gradient") -> dict:
+    """report.json's dict; ``by`` names the tuned gains the held-out proof flew (run.pick)."""
     tc = p.tc
     frac = tc.spec.cvar_frac
     curve = gradient_curve(st)
@@ -83,7 +84,7 @@ def summarise(p, st, baselines: dict, pair: dict, held_cost: np.ndarray, wall_s:
         "timing": st.info["timing"],
         "baselines": comparison,
         "heldout": {"runs": pair["runs"], "seed": tc.heldout_spec.seed, "horizon_s": p.cfg_full.horizon,
-                    "paired": pair, "cost": cost},
+                    "gains_rule": tc.heldout["gains"], "tuned_by": by, "paired": pair, "cost": cost},
         "targets": {"success": {"rule": rule, "met": success_met},
                     "rms_ratio": {"value": ratio, "target": 3.0, "met": bool(ratio is not None and ratio >= 3.0)},
                     "mean_cost_reduction": {"value": red, "target": 0.30, "met": bool(red is not None and red >= 0.30)},
@@ -110,6 +111,13 @@ def screen_line(sc: dict) -> str:
             f"set; starts: {st} (set 0: the initial gains); {sc['runs']:.0f} runs, counted in the budget.")
 
 
+def _tuned_by(h: dict) -> str:
+    if h["tuned_by"] == "gradient":
+        why = "" if h["gains_rule"] == "gradient" else ", the lowest validation cost of it and the baselines"
+        return f"the gradient's best iterate{why}"
+    return f"{h['tuned_by']}'s result: of the gradient's best iterate and the baselines, the lowest validation cost"
+
+
 def markdown(r: dict) -> str:
     t, v, tm, h, tg = r["train"], r["validation"], r["timing"], r["heldout"], r["targets"]
     pr = h["paired"]
@@ -122,13 +130,14 @@ def markdown(r: dict) -> str:
              *([f"**{t['stopped'][0].upper()}{t['stopped'][1:]}.**", ""] if t.get("stopped") else []),
              *([screen_line(t["screen"]), ""] if t.get("screen") else []),
              (f"Validation ({v['n']} runs, {v['horizon_s']} s, deployed sign): initial {_g(v['initial'])}, best "
-             f"{_g(v['best'])} at step {v['best_step']} (start {v['best_start']}); the best iterate is written to "
-             "gains.toml."), "",
+             f"{_g(v['best'])} at step {v['best_step']} (start {v['best_start']}); gains.toml holds "
+             f"{'this iterate' if h['tuned_by'] == 'gradient' else h['tuned_by'] + chr(39) + 's result'}."), "",
              (f"Gradient ({tm['runs']} runs x {tm['horizon_s']} s, remat `{tm['remat']}`): compile "
              f"{tm['grad_compile_s']:.1f} s, {tm['grad_s']:.2f} s, {tm['grad_over_forward']:.2f}x a forward pass "
              f"({tm['forward_s']:.2f} s); XLA temp memory {tm['grad_temp_bytes'] / 1e6:.1f} MB; process peak RSS "
              f"{tm['peak_rss_bytes'] / 1e9:.2f} GB."), "",
              f"## Held-out proof campaign ({h['runs']} runs, seed {h['seed']}, {h['horizon_s']} s, deployed sign)", "",
+             (f"Tuned gains: {_tuned_by(h)}."), "",
              "| | initial | tuned |", "|---|---|---|",
              (f"| success (all requirements), Wilson 95 % | {_ci(pr['success']['initial'])} | "
              f"{_ci(pr['success']['tuned'])} |")]

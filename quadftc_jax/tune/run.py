@@ -15,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..campaign import results
+from ..pytree import replace
 from ..timing import best_of
 from . import proof
 from .engine import loss_and_grad
@@ -88,10 +89,12 @@ def tune(config_path: str, out: str, resume: bool = False, starts: int | None = 
 def _tune(tc: TuneConfig, config_path: str, out: str, resume: bool, stream) -> dict:
     os.makedirs(out, exist_ok=True)
     t_start = time.perf_counter()
+    screen_cache = os.path.join(out, "screen.json")
     if tc.train["screen"]:
         _say(stream, f"screening {tc.train['screen']} random gain sets and the initial gains on the {tc.train['n']} "
-                     f"training runs, then the best on the {tc.val_spec.runs} validation runs ...")
-    p = build(tc)
+                     f"training runs, then the best on the {tc.val_spec.runs} validation runs (or reading "
+                     f"{screen_cache} of this config) ...")
+    p = build(tc, screen_cache)
     if p.screen:
         _say(stream, screen_line(p.screen))
     o = tc.optimizer
@@ -127,17 +130,34 @@ def _tune(tc: TuneConfig, config_path: str, out: str, resume: bool, stream) -> d
     if st.info["points"][-1]["step"] != st.step:  # stopped early between validations
         _checkpoint_points(p, st)
     best = st.info["best"]
-    tuned = p.gains({n: np.asarray(v) for n, v in best["u"].items()})
-    write_gains(os.path.join(out, "gains.toml"), tuned, f"ANFTSMC gains tuned by `quadftc tune {config_path}`: the "
-                f"best iterate by validation (step {best['step']} of {steps}, start {best['start']} of {p.K})")
+    base = _baselines(p, tc, st.history[-1]["runs"], out, stream)
+    by = pick(tc.heldout["gains"], best["validation"], base)
+    if by == "gradient":
+        tuned = p.gains({n: np.asarray(v) for n, v in best["u"].items()})
+        how = f"the gradient's best iterate by validation (step {best['step']} of {steps}, start {best['start']} of {p.K})"
+    else:
+        tuned = replace(tc.params.nftsm, **{n: np.asarray(v) for n, v in base[by]["gains"].items()})
+        how = (f"{by}'s result, the lowest validation cost of the gradient's best iterate and the baselines "
+               "(heldout.gains = \"best\")")
+    write_gains(os.path.join(out, "gains.toml"), tuned, f"ANFTSMC gains tuned by `quadftc tune {config_path}`: {how}")
     write_gains(os.path.join(out, "initial_gains.toml"), tc.params.nftsm, "the initial gains of the tune config")
-    budget_runs = st.history[-1]["runs"]
-    base = _baselines(p, tc, budget_runs, out, stream)
-    _say(stream, f"held-out proof campaign: {tc.heldout_spec.runs} runs x {tc.cfg.horizon:g} s, initial and tuned gains")
+    _say(stream, f"held-out proof campaign: {tc.heldout_spec.runs} runs x {tc.cfg.horizon:g} s, initial and tuned "
+                 f"gains ({how})")
     pair, held_cost = prove(p, tuned, out, resume, stream is not None)
-    report = summarise(p, st, base, pair, held_cost, time.perf_counter() - t_start)
+    report = summarise(p, st, base, pair, held_cost, time.perf_counter() - t_start, by)
     write_report(out, report, st, base)
     return report
+
+
+def pick(rule: str, gradient_validation: float, baselines: dict) -> str:
+    """Which gain set gains.toml holds and the proof flies (``heldout.gains``): "gradient", or under rule
+    "best" the name of the lowest validation cost among the gradient's best iterate and the baselines (the
+    gradient on a tie; a baseline without a finite validation cost is never picked)."""
+    if rule == "gradient":
+        return "gradient"
+    cands = {"gradient": gradient_validation, **{m: b["validation"] for m, b in baselines.items()}}
+    ok = {m: v for m, v in cands.items() if v is not None and np.isfinite(v)}
+    return min(ok, key=lambda m: (ok[m], m != "gradient"))
 
 
 def prove(p: Problem, tuned, out: str, resume: bool, progress: bool) -> tuple[dict, np.ndarray]:

@@ -29,6 +29,7 @@ CAMPAIGN_KEYS = {"name", "scenario", "seed"}
 DEFAULT_WEIGHTS = {"pos": 1.0, "att": 1.0, "effort": 0.05, "chatter": 0.05, "ppf": 1.0, "crash": 10.0,
                    "margin": 1.0}
 METHODS = ("cmaes", "tpe")
+PROOF_GAINS = ("gradient", "best")  # heldout.gains: which gain set gains.toml holds and the proof flies
 
 
 @dataclasses.dataclass(frozen=True)
@@ -114,7 +115,7 @@ def from_dict(d: dict, starts: int | None = None) -> TuneConfig:
                                 "remat": "block", "rk4": "scan", "eps_start": 3.0, "anneal_frac": 0.5, "eval_every": 5, "chunk": 16,
                                 "starts": 1, "start_spread": 0.15, "screen": 0})
     val = _table(d, "validation", {"n": 16, "seed": 1})
-    heldout = _table(d, "heldout", {"runs": 512, "seed": 2, "chunk": 0, "vary": {}})
+    heldout = _table(d, "heldout", {"runs": 512, "seed": 2, "chunk": 0, "vary": {}, "gains": "gradient"})
     c = d.get("campaign", {})
     seed = c.get("seed", 0) if isinstance(c, dict) else 0
     number(seed, "campaign.seed", 0, SEED_MAX, integer=True)
@@ -158,6 +159,9 @@ def from_dict(d: dict, starts: int | None = None) -> TuneConfig:
     number(heldout["chunk"], "heldout.chunk", 0, MAX_RUNS, integer=True, why="0 = the campaign's default")
     if heldout["chunk"] == 1:
         raise ConfigError("heldout.chunk = 1; a campaign chunk holds at least 2 runs (0 = the default)")
+    if heldout["gains"] not in PROOF_GAINS:
+        raise ConfigError(f"heldout.gains = {heldout['gains']!r}; expected {' or '.join(PROOF_GAINS)} (the gradient's "
+                          "best iterate, or the lowest validation cost of it and the gradient-free baselines)")
     if train["sign"] not in ("tanh", "sqrt"):
         raise ConfigError(f"train.sign = {train['sign']!r}; expected tanh or sqrt (a smooth surrogate)")
     if train["remat"] not in ("none", "step", "block"):
@@ -217,6 +221,9 @@ def from_dict(d: dict, starts: int | None = None) -> TuneConfig:
     if any(m not in METHODS for m in gf["methods"]) or len(set(gf["methods"])) != len(gf["methods"]):
         raise ConfigError(f"gradient_free.methods = {gf['methods']!r}; expected distinct names from {METHODS} "
                           "([] for none)")
+    if heldout["gains"] == "best" and not gf["methods"]:
+        raise ConfigError("heldout.gains = \"best\" picks among the gradient and gradient_free.methods, which is "
+                          "empty: nothing to pick")
     number(gf["cmaes_sigma"], "gradient_free.cmaes_sigma", 0.0, 1.0, lo_open=True, why="in box units")
     number(gf["cmaes_popsize"], "gradient_free.cmaes_popsize", 0, 4096, integer=True, why="0 = the CMA-ES default")
     if gf["cmaes_popsize"] == 1:

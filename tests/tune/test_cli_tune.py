@@ -2,6 +2,7 @@
 resume), and its refusals (exit code 2, no traceback)."""
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ from quadftc_jax.config import load_gains, read_toml
 from quadftc_jax.params import Params
 from quadftc_jax.tune.proof import dumps
 from quadftc_jax.tune.report import markdown
+from quadftc_jax.tune.run import pick
 
 from .conftest import TINY
 
@@ -56,6 +58,33 @@ def test_tune_writes_the_best_iterate_and_proves_it_by_campaign(tmp_path, capsys
     assert main(["tune", str(cfg), "--out", str(out), "--starts", "2", "--resume"]) == 0  # finished: all reused
     assert (out / "gains.toml").read_text() == first
     assert "resuming" in capsys.readouterr().out
+    # heldout.gains = "best": the same training and baselines (resumed, cached), the proof flies the pick
+    best = tmp_path / "best"
+    shutil.copytree(out, best, ignore=shutil.ignore_patterns("heldout"))
+    cfg.write_text(dumps({**TINY, "heldout": {**TINY["heldout"], "gains": "best"}}))
+    assert main(["tune", str(cfg), "--out", str(best), "--starts", "2", "--resume"]) == 0
+    rb = json.loads((best / "report.json").read_text())
+    cands = {"gradient": v["best"], **{m: b["validation"] for m, b in r["baselines"].items()}}
+    by = min(cands, key=cands.get)
+    assert rb["heldout"]["tuned_by"] == by and rb["heldout"]["gains_rule"] == "best"
+    assert rb["validation"] == v and rb["baselines"] == r["baselines"]
+    want = first if by == "gradient" else json.loads((out / "baselines.json").read_text())["methods"][by]["gains"]
+    got = load_gains(str(best / "gains.toml"), Params.paper()).nftsm
+    if by == "gradient":
+        assert (best / "gains.toml").read_text().splitlines()[1:] == first.splitlines()[1:]
+    else:
+        assert all(np.allclose(getattr(got, n), want[n]) for n in want)
+    assert f"Tuned gains: {'the gradient' if by == 'gradient' else by}" in (best / "report.md").read_text()
+    man = json.loads((best / "heldout/tuned/manifest.json").read_text())
+    assert man["gains"] == read_toml(str(best / "gains.toml"))
+
+
+def test_pick_takes_the_lowest_finite_validation_cost_and_the_gradient_on_a_tie():
+    base = {"cmaes": {"validation": 0.5}, "tpe": {"validation": None}}
+    assert pick("gradient", 0.9, base) == "gradient"
+    assert pick("best", 0.9, base) == "cmaes"
+    assert pick("best", 0.5, base) == "gradient"
+    assert pick("best", float("nan"), {"tpe": {"validation": 2.0}}) == "tpe"
 
 
 @pytest.mark.parametrize("extra, match", [

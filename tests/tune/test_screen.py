@@ -1,11 +1,13 @@
 """train.screen: random gain sets screened on the training runs, the best re-flown on the validation set, the
 best of those by validation are the K starts, and every screened run is charged to the gradient's budget."""
 
+import json
+
 import numpy as np
 import pytest
 
 from quadftc_jax.config import ConfigError
-from quadftc_jax.tune import tconfig
+from quadftc_jax.tune import problem, tconfig
 from quadftc_jax.tune.loop import init_state, make_optimizer, train
 from quadftc_jax.tune.problem import FINALISTS, _grouped, build
 from quadftc_jax.tune.reparam import _u, z_from_gains
@@ -17,7 +19,7 @@ def _with(**train):
     return {**TINY, "train": {**TINY["train"], **train}}
 
 
-def test_the_starts_are_the_best_screened_sets_by_validation_and_their_runs_are_charged():
+def test_the_starts_are_the_best_screened_sets_by_validation_and_their_runs_are_charged(tmp_path, monkeypatch):
     p = build(tconfig.from_dict(_with(screen=5)))
     sc, K = p.screen, p.K
     assert sc["sets"] == 5 and sc["finalists"] == min(FINALISTS * K, 6) and len(sc["starts"]) == K
@@ -39,6 +41,19 @@ def test_the_starts_are_the_best_screened_sets_by_validation_and_their_runs_are_
     # the same config screens the same sets; step 0 of the budget is the screen's runs
     again = build(tconfig.from_dict(_with(screen=5)))
     assert again.screen == sc
+    # a tune folder's screen.json: written, then read back (nothing flown) for the same config only
+    cache = tmp_path / "screen.json"
+    first = build(tconfig.from_dict(_with(screen=5)), str(cache))
+    assert first.screen == sc and json.loads(cache.read_text())["fingerprint"] == p.tc.fingerprint()
+    flown, real = [], problem._screen
+    monkeypatch.setattr(problem, "_screen", lambda q: flown.append(q) or real(q))
+    read = build(tconfig.from_dict(_with(screen=5)), str(cache))
+    assert not flown and read.screen == sc
+    for n in p.u0:
+        assert np.array_equal(np.asarray(read.u0[n]), np.asarray(p.u0[n]))
+    other = build(tconfig.from_dict(_with(screen=4)), str(cache))  # another config: flown, and the file replaced
+    assert len(flown) == 1 and other.screen["sets"] == 4
+    assert json.loads(cache.read_text())["fingerprint"] == other.tc.fingerprint()
     opt = make_optimizer("adam", 0.05, "constant", 1, 1.0)
     st = train(init_state(opt, p.u0), opt, p, 1, 1.0, 0, 2, stream=None)
     assert st.history[0]["runs"] == pytest.approx(p.screen_runs + K * p.n_runs * 2)

@@ -49,6 +49,8 @@ def _with(section, **kw):
     (_with("gains", initial={"k9": 1.0}), "gains.initial.k9"),
     (_with("gains", initial={"beta": 2.5}), "gains.initial"),
     (_with("gradient_free", methods=["nelder"]), "gradient_free.methods"),
+    (_with("heldout", gains="cmaes"), "heldout.gains"),
+    ({**_with("heldout", gains="best"), "gradient_free": {"methods": []}}, "heldout.gains"),
     (_with("objective", track_from=-1.0), "objective.track_from"),
     (_with("objective", track_from=0.2), "objective.track_from"),  # the 0.2 s horizon: no sample left
     ({**_with("train", curriculum=[0.1]), "objective": {"track_from": 0.15}}, "objective.track_from"),

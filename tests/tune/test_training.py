@@ -32,17 +32,19 @@ def test_a_few_steps_lower_the_training_loss(tiny_problem):
 
 def test_starts_in_one_program_equal_separate_optimisations(tiny_problem):
     """vmap over the starts (with per-start gradient clipping and optimiser state) changes nothing: start k
-    of the K-start program follows the same iterates as start k alone."""
+    of the K-start program follows the same iterates whatever the other start is (here: start k again),
+    so each start is its own optimisation. The same 2-start program throughout: one compile."""
     p = tiny_problem
     assert p.K == 2
     with jax.enable_x64(True):
         opt = _opt(p, 2)
         both = train(init_state(opt, p.u0), opt, p, 2, 2.0, 1, 2, stream=None)
         for k in range(2):
-            one = p.__class__(**{**p.__dict__, "u0": {n: v[k:k + 1] for n, v in p.u0.items()}})
-            alone = train(init_state(opt, one.u0), opt, one, 2, 2.0, 1, 2, stream=None)
+            twin = p.__class__(**{**p.__dict__, "u0": {n: v[np.array([k, k])] for n, v in p.u0.items()}})
+            alone = train(init_state(opt, twin.u0), opt, twin, 2, 2.0, 1, 2, stream=None)
             for n in p.u0:
                 np.testing.assert_allclose(np.asarray(both.u[n])[k], np.asarray(alone.u[n])[0], rtol=1e-10, atol=1e-12)
+            assert any(not np.array_equal(np.asarray(both.u[n])[k], np.asarray(p.u0[n])[k]) for n in p.u0)  # it moved
 
 
 def test_resume_is_bit_for_bit(tiny_problem, tmp_path):
