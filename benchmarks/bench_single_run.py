@@ -3,7 +3,7 @@
     python benchmarks/bench_single_run.py [--out benchmarks/out/single_run.json] [--repeats 5] [--all-cores]
 
 Writes one record per (controller, dtype, RK4 form: ``SimConfig.rk4`` "scan", the one-run default, and
-"unrolled") with compile and run times (median and spread over
+"unrolled") of the program ``simulate`` flies (``single_run.Jit``: XLA's classic fusion emitters) with compile and run times (median and spread over
 repeats, block_until_ready before the clock stops) and the jax/jaxlib versions and CPU. A single
 run is a one-core job: by default the process is pinned to one core before JAX starts (it measured
 about 5% faster than leaving the scheduler to move XLA's threads); ``--all-cores`` leaves it free.
@@ -32,7 +32,7 @@ _pin_before_jax()
 import jax
 import jaxlib
 
-from quadftc_jax import Params, SimConfig, scenarios
+from quadftc_jax import Params, SimConfig, scenarios, single_run
 from quadftc_jax.bench import cpu_model
 from quadftc_jax.pytree import cast_floats
 from quadftc_jax.sim import rollout
@@ -45,7 +45,7 @@ def bench(controller: str, dtype: str, repeats: int, log_every: int, rk4: str) -
         s = cast_floats(scenarios.paper(), cfg.jnp_dtype)
         key = jax.random.key(0)
         t0 = time.perf_counter()
-        compiled = jax.jit(rollout, static_argnums=3).lower(p, s, key, cfg).compile()
+        compiled = single_run.Jit(rollout, static_argnums=3).lower(p, s, key, cfg).compile()  # simulate's
         compile_s = time.perf_counter() - t0
         jax.block_until_ready(compiled(p, s, key))  # warm-up
         runs = []

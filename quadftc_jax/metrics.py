@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import single_run
 from .control.ppf import ratio
 from .model.faults import CHANNELS, NONE
 from .model.payload import EXP
@@ -184,7 +185,7 @@ def compute(rec: Record, scen: Scenario, ppf: PPF, horizon: float, has_estimator
 EVENT_LABELS = ("load",) + tuple(f"fault_{c}" for c in CHANNELS)
 
 
-_compute_jit = jax.jit(compute, static_argnums=(3, 4, 5))
+_compute_jit = single_run.Jit(compute, static_argnums=(3, 4, 5))
 
 
 def run_metrics(rec: Record, scen: Scenario, ppf: PPF, cfg: SimConfig) -> Metrics:

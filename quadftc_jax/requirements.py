@@ -37,6 +37,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from . import single_run
 from .control.ppf import ratio
 from .limits import ConfigError, number
 from .params import PPF, Actuators
@@ -208,7 +209,7 @@ def margins(rec: Record, scen: Scenario, ppf: PPF, act: Actuators, horizon: floa
     return Margins(jnp.where(apps, vals, jnp.nan), _soft_min(vals, apps, temp))
 
 
-_margins_jit = jax.jit(margins, static_argnums=(4, 5, 6))
+_margins_jit = single_run.Jit(margins, static_argnums=(4, 5, 6))
 
 
 def run_margins(rec: Record, scen: Scenario, params, cfg, reqs: Requirements = DEFAULT) -> dict:

@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import lanes as lanes_mod
+from . import single_run
 from .closed_loop import (  # noqa: F401 (re-exported)
     Record,
     State,
@@ -256,7 +257,7 @@ def rollout_batch(params: Params, scen: Scenario, keys, cfg: SimConfig, lanes: i
     return jax.tree_util.tree_map(ungrouped, out)
 
 
-_rollout_jit = jax.jit(rollout)
+_rollout_jit = single_run.Jit(rollout)
 _EXECUTABLES: dict = {}  # compiled rollouts by (config, input structure, shapes and dtypes)
 
 

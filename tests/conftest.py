@@ -24,6 +24,23 @@ def pytest_configure(config):
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 
 
+# The slowest test files (one worker's wall time on 2 cores, measured), slowest first; the others follow in
+# collection order. With --no-loadscope-reorder (pyproject) the workers take files in this order as they
+# free up, so the last files to start are short ones and the two workers end close together.
+SLOWEST_FIRST = ("tests/test_sim.py", "tests/test_digital.py", "tests/campaign/test_ray.py",
+                 "tests/tune/test_training.py", "tests/campaign/test_control_rate.py", "tests/campaign/test_run.py",
+                 "tests/test_bench.py", "tests/test_lanes.py", "tests/falsify/test_search.py", "tests/test_batch.py",
+                 "tests/estimation/test_tsekf.py", "tests/test_claims_seeds.py", "tests/test_numpy_twin.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    missing = [f for f in SLOWEST_FIRST if not (config.rootpath / f).exists()]
+    if missing:
+        raise pytest.UsageError(f"tests/conftest.py SLOWEST_FIRST names files that do not exist: {missing}")
+    rank = {f: i for i, f in enumerate(SLOWEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.nodeid.split("::")[0], len(rank)))  # stable: the rest in order
+
+
 def pytest_unconfigure(config):
     if getattr(config, "xla_cache_dir", None):
         shutil.rmtree(config.xla_cache_dir, ignore_errors=True)

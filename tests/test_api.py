@@ -11,9 +11,10 @@ HIT = "/jax/compilation_cache/cache_hits"
 
 
 def test_readme_api_example_runs():
-    """Run in three pieces, in order, in one namespace: its jitted ``qf.rollout`` compiles nothing (it is
-    the program ``simulate`` compiled, as the README says). 1 s logged every 10 ms: the program of
-    test_cli.py's simulate run (the session's compilation cache)."""
+    """Run in three pieces, in order, in one namespace: its jitted ``qf.rollout`` compiles one program of
+    its own (``simulate``'s has other compiler options, single_run.py, as the README says) that flies the
+    same run. 1 s logged every 10 ms: the program of test_cli.py's simulate run (the session's compilation
+    cache)."""
     text = Path(__file__).resolve().parents[1].joinpath("README.md").read_text()
     code = re.search(r"```python\n(.*?)```", text, re.DOTALL).group(1)
     code = code.replace("horizon=10.0", "horizon=1.0").replace("print(", "(")
@@ -33,7 +34,7 @@ def test_readme_api_example_runs():
             if piece == 1:
                 jax.monitoring.unregister_event_duration_listener(listen)
                 jax.monitoring.unregister_event_listener(hit)
-    assert not [n for n in names if "rollout" in n or n == HIT], names  # jit(qf.rollout) reused simulate's program
+    assert [n for n in names if "rollout" in n] in (["jit(rollout)"], []), names  # its own, or the disk cache's
     assert ns["rec"].t.shape == (100,) and ns["recs"].t.shape == (100,)
     np.testing.assert_allclose(ns["xdot"], 0.0, atol=1e-6)  # hover at m g
     np.testing.assert_allclose(ns["recs"].pos, ns["rec"].pos, atol=1e-6)

@@ -97,11 +97,16 @@ def test_commands_held_over_a_period(controller):
 
 def test_log_layouts_agree():
     """ANFTSMC at 1 kHz, dt 0.5 ms (k = 2): log_every 1 (samples inside a period), 2 (= k) and 20 (ten
-    periods per sample; OBS, the observer test's run) log the same run."""
-    r1, r2, r20 = (sim.simulate(paper(), config=dataclasses.replace(OBS, log_every=n)) for n in (1, 2, 20))
+    periods per sample) log the same run. float64: each layout is its own program, and in float32 their
+    roundings differ by an ulp that the loop amplifies (2.5e-4 of U_R's scale over 0.3 s with the classic
+    emitters of single_run.py); in float64 they agree to 2e-12 of each field's scale, while a sample taken
+    one step off differs by 3e-4 (pos) to 8e-3 (att) (measured)."""
+    r1, r2, r20 = (sim.simulate(paper(), config=dataclasses.replace(OBS, log_every=n, dtype="float64"))
+                   for n in (1, 2, 20))
     for name in ("pos", "att", "e_pos", "e_att", "Uz", "U_R", "sigma_hat", "mu", "d"):
-        np.testing.assert_allclose(getattr(r1, name)[::2], getattr(r2, name), rtol=1e-6, atol=1e-6, err_msg=name)
-        np.testing.assert_allclose(getattr(r2, name)[::10], getattr(r20, name), rtol=1e-6, atol=1e-6, err_msg=name)
+        tol = 1e-10 * max(np.abs(getattr(r1, name)).max(), 1e-3)
+        np.testing.assert_allclose(getattr(r1, name)[::2], getattr(r2, name), rtol=0, atol=tol, err_msg=name)
+        np.testing.assert_allclose(getattr(r2, name)[::10], getattr(r20, name), rtol=0, atol=tol, err_msg=name)
 
 
 @pytest.mark.parametrize("controller, tol", [("anftsmc", 0.03), ("asmc", 0.01), ("se3", 0.002)])

@@ -127,7 +127,9 @@ def test_paper_run_metrics_unchanged(controller):
     rec = simulate(scenarios.paper(), Params.paper(), cfg, key=0)
     m = metrics.run_metrics(rec, scenarios.paper(), Params.paper().ppf, cfg)
     for k, v in PAPER_4S[controller].items():
-        np.testing.assert_allclose(np.asarray(getattr(m, k)), v, rtol=1e-6, err_msg=k)
+        # 1e-5: recorded with XLA's MLIR fusion emitters; single runs now compile with the classic ones
+        # (single_run.py), which round differently (2e-6 on rms_pos, measured)
+        np.testing.assert_allclose(np.asarray(getattr(m, k)), v, rtol=1e-5, err_msg=k)
 
 
 def _fly(x0, ppf):
