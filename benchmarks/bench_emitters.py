@@ -49,8 +49,8 @@ def _measure(fn, args, repeats: int) -> dict:
             runs.append(time.perf_counter() - t0)
         out[way] = {"compile_cpu_s": cpu, "compile_wall_s": wall, "run_s": min(runs),
                     "out": [np.asarray(x, np.float64) for x in jax.tree_util.tree_leaves(res)]}
-    diff = max(float(np.nanmax(np.abs(a - b), initial=0.0))
-               for a, b in zip(out["default"].pop("out"), out["classic"].pop("out"), strict=True))
+    gaps = [np.abs(a - b) for a, b in zip(out["default"].pop("out"), out["classic"].pop("out"), strict=True)]
+    diff = max(float(np.max(g[np.isfinite(g)], initial=0.0)) for g in gaps)  # NaN fields: absent on both
     return {**out, "max_abs_diff": diff,
             "compile_cpu_ratio": out["default"]["compile_cpu_s"] / out["classic"]["compile_cpu_s"],
             "run_ratio": out["default"]["run_s"] / out["classic"]["run_s"]}

@@ -1,9 +1,10 @@
 """The jit of the programs that fly one closed loop or read one run's record (``sim.simulate``,
 ``metrics.run_metrics``, ``requirements.run_margins``): compiled with XLA CPU's classic fusion emitters
-(``OPTIONS``). Measured by ``benchmarks/bench_emitters.py``: they compile these programs 1.4-1.9x faster than
-the default MLIR fusion emitters and run them as fast; batched programs (campaigns, the tuner, the bench)
-keep XLA's default, which runs them about 1.5x faster. Results differ from the default's at float32 rounding,
-as between any two programs of the same run. An XLA that does not know the option compiles with its default.
+(``OPTIONS``). Measured by ``benchmarks/bench_emitters.py``: they compile a 25 s closed loop 1.7-2.4x faster
+than the default MLIR fusion emitters (its metrics 1.1-1.4x) and run it as fast (0.97-1.03x); batched
+programs (campaigns, the tuner, the bench) keep XLA's default, which runs them 1.5-2.2x faster. Results
+differ from the default's at float32 rounding (3e-5 m of e_pos over 25 s), as between any two programs of
+the same run. An XLA that does not know the option compiles with its default.
 """
 
 from __future__ import annotations

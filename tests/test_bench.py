@@ -38,7 +38,6 @@ def test_bench_cli_refuses_bad_repeats(capsys):
 def test_gradient_record_is_finite_and_its_loss_is_the_mean_integrated_error():
     """bench.gradient (sim.step_fn, two-level checkpoint, DeviceRunner) on 2 runs x 20 steps: its loss
     is the mean over runs of sum_k dt |e_pos(t_k)|^2 from the runs' rollouts, and the gradient is finite."""
-    import jax
     import numpy as np
 
     from quadftc_jax import sim
@@ -46,8 +45,8 @@ def test_gradient_record_is_finite_and_its_loss_is_the_mean_integrated_error():
 
     r = bench.gradient(2, 0.02, True)
     assert r["grad_finite"] and r["run_s"] is not None and r["xla_temp_bytes"] > 0 and r["block_steps"] == 20
-    p, s, keys = bench.batch_inputs(2, "float32")
+    _, _, keys = bench.batch_inputs(2, "float32")
     cfg = SimConfig(horizon=0.02, log_every=1, rk4="unrolled")  # against bench's scanned stages
-    recs, _ = jax.jit(jax.vmap(lambda a, b, k: sim.rollout(a, b, k, cfg)))(p, s, keys)
-    want = np.mean(np.sum(cfg.dt * np.sum(np.asarray(recs.e_pos, np.float64) ** 2, axis=-1), axis=1))
+    e_pos = [sim.simulate(config=cfg, key=k).e_pos for k in keys]  # the paper run under each run's key
+    want = np.mean([np.sum(cfg.dt * np.sum(np.asarray(e, np.float64) ** 2, axis=-1)) for e in e_pos])
     np.testing.assert_allclose(r["loss_value"], want, rtol=1e-5)

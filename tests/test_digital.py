@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from quadftc_jax import sim
+from quadftc_jax import sim, single_run
 from quadftc_jax.digital import filter_zoh
 from quadftc_jax.params import Params, SimConfig, validate_config
 from quadftc_jax.pytree import cast_floats
@@ -130,7 +130,7 @@ def test_batch_matches_single_runs():
     keys = jax.random.split(jax.random.key(3), 3)
     stack = lambda t: jax.tree_util.tree_map(lambda a: np.stack([a] * 3), t)
     recs, _ = jax.jit(sim.rollout_batch, static_argnums=(3, 4))(stack(p), stack(s), keys, cfg, 2)
-    one, _ = jax.jit(sim.rollout, static_argnums=3)(p, s, keys[1], cfg)
+    one, _ = single_run.Jit(sim.rollout)(p, s, keys[1], cfg)  # simulate's program (its compiler options)
     np.testing.assert_allclose(recs.pos[1], one.pos, rtol=1e-5, atol=1e-6)
     # the batch's polynomial trig against libm's (1 ulp), through the high-gain loop: 1e-4 of the scale
     np.testing.assert_allclose(recs.U_R[1], one.U_R, rtol=1e-4, atol=1e-4 * np.abs(one.U_R).max())

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from quadftc_jax import Params, SimConfig, scenarios, simulate
+from quadftc_jax import Params, SimConfig, scenarios, simulate, single_run
 from quadftc_jax.estimation import tsekf as K
 from quadftc_jax.model import faults as F
 from quadftc_jax.model.payload import constant_load
@@ -85,7 +85,7 @@ def paper_run_f32():
     """The full 25 s paper run (float32) with the TSEKF as passive monitor, every step logged."""
     cfg = SimConfig(log_every=1, monitor="tsekf")
     p, s = cast_floats(Params.paper(), jnp.float32), cast_floats(scenarios.paper(), jnp.float32)
-    recs, final = jax.jit(rollout, static_argnums=3)(p, s, jax.random.key(0), cfg)
+    recs, final = single_run.Jit(rollout)(p, s, jax.random.key(0), cfg)  # simulate's compiler options
     return p, recs, final
 
 
