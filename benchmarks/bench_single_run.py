@@ -3,10 +3,11 @@
     python benchmarks/bench_single_run.py [--out benchmarks/out/single_run.json] [--repeats 5] [--all-cores]
 
 Writes one record per (controller, dtype, RK4 form: ``SimConfig.rk4`` "scan", the one-run default, and
-"unrolled") of the program ``simulate`` flies (``single_run.Jit``: XLA's classic fusion emitters) with compile and run times (median and spread over
-repeats, block_until_ready before the clock stops) and the jax/jaxlib versions and CPU. A single
-run is a one-core job: by default the process is pinned to one core before JAX starts (it measured
-about 5% faster than leaving the scheduler to move XLA's threads); ``--all-cores`` leaves it free.
+"unrolled") of the program ``simulate`` flies (``single_run.Jit``: XLA's classic fusion emitters) with
+compile and run times (median and spread over repeats, block_until_ready before the clock stops) and the
+jax/jaxlib versions and CPU. A single run is a one-core job: by default the process is pinned to one core
+before JAX starts (it measured about 5% faster than leaving the scheduler to move XLA's threads);
+``--all-cores`` leaves it free.
 """
 
 # ruff: noqa: I001  (jax must be imported after the process is pinned)

@@ -18,14 +18,13 @@ OPTIONS = {"xla_cpu_use_fusion_emitters": False}
 
 @functools.cache
 def supported() -> bool:
-    """Whether this XLA accepts ``OPTIONS`` (one tiny compile, on the first single-run program)."""
+    """Whether this XLA accepts ``OPTIONS``: one tiny compile, on the first single-run program. Any failure
+    of it (jaxlib 0.10: "No such compile option") means the default compiler options."""
     try:
         jax.jit(lambda x: x + 1, compiler_options=OPTIONS).lower(0.0).compile()
         return True
-    except jax.errors.JaxRuntimeError as e:
-        if "No such compile option" in str(e):
-            return False
-        raise
+    except Exception:  # noqa: BLE001 (whatever an XLA without the option raises: fall back, never fail)
+        return False
 
 
 class Jit:

@@ -34,7 +34,8 @@ SLOWEST_FIRST = ("tests/test_sim.py", "tests/test_digital.py", "tests/campaign/t
 
 
 def pytest_collection_modifyitems(config, items):
-    missing = [f for f in SLOWEST_FIRST if not (config.rootpath / f).exists()]
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # the repository (the names' base)
+    missing = [f for f in SLOWEST_FIRST if not os.path.exists(os.path.join(root, f))]
     if missing:
         raise pytest.UsageError(f"tests/conftest.py SLOWEST_FIRST names files that do not exist: {missing}")
     rank = {f: i for i, f in enumerate(SLOWEST_FIRST)}

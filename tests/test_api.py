@@ -7,7 +7,6 @@ import jax
 import numpy as np
 
 COMPILE = "/jax/core/compile/backend_compile_duration"
-HIT = "/jax/compilation_cache/cache_hits"
 
 
 def test_readme_api_example_runs():
@@ -22,18 +21,15 @@ def test_readme_api_example_runs():
     ns: dict = {}
     names: list = []
     listen = lambda event, duration, fun_name="", **kw: names.append(fun_name) if event == COMPILE else None
-    hit = lambda event, **kw: names.append(event) if event == HIT else None  # loaded from the session's disk cache
     for piece, start, end in ((0, 0, a), (1, a, b), (2, b, len(code))):
         src = "\n" * code[:start].count("\n") + code[start:end]  # README line numbers in tracebacks
         if piece == 1:
             jax.monitoring.register_event_duration_secs_listener(listen)
-            jax.monitoring.register_event_listener(hit)
         try:
             exec(compile(src, "README.md", "exec"), ns)  # noqa: S102 (runs our own README example)
         finally:
             if piece == 1:
                 jax.monitoring.unregister_event_duration_listener(listen)
-                jax.monitoring.unregister_event_listener(hit)
     assert [n for n in names if "rollout" in n] in (["jit(rollout)"], []), names  # its own, or the disk cache's
     assert ns["rec"].t.shape == (100,) and ns["recs"].t.shape == (100,)
     np.testing.assert_allclose(ns["xdot"], 0.0, atol=1e-6)  # hover at m g

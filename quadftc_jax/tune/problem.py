@@ -165,9 +165,11 @@ def _cached_screen(p: Problem, path: str | None) -> tuple[dict, dict]:
         try:
             with open(path) as f:
                 d = json.load(f)
-            if d["fingerprint"] == key:
-                return {k: np.asarray(v) for k, v in d["u0"].items()}, d["record"]
-        except (OSError, ValueError, KeyError, TypeError):
+            u0 = {k: np.asarray(v, np.float64) for k, v in d["u0"].items()}
+            shapes = {k: np.shape(v) for k, v in p.u0.items()}
+            if d["fingerprint"] == key and {k: v.shape for k, v in u0.items()} == shapes and isinstance(d["record"], dict):
+                return u0, d["record"]
+        except (OSError, ValueError, KeyError, TypeError, AttributeError):
             pass
     u0, record = _screen(p)
     if path:

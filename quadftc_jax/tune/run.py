@@ -1,6 +1,8 @@
 """`quadftc tune`: gradient tuning of K starts, validation on the mission horizon (the best iterate is
 kept), CMA-ES and TPE at the same simulation budget, the held-out proof campaign, and the results folder
-(gains.toml, initial_gains.toml, report.json, report.md, checkpoint.npz, baselines.json, heldout/, plots)."""
+(gains.toml: the gradient's best iterate, or under heldout.gains = "best" the lowest validation cost of it and the
+baselines; initial_gains.toml, report.json, report.md, checkpoint.npz, screen.json, baselines.json, heldout/,
+plots)."""
 
 from __future__ import annotations
 
@@ -15,7 +17,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..campaign import results
+from ..config import ConfigError
 from ..pytree import replace
+from ..tables import read_toml
 from ..timing import best_of
 from . import proof
 from .engine import loss_and_grad
@@ -139,7 +143,7 @@ def _tune(tc: TuneConfig, config_path: str, out: str, resume: bool, stream) -> d
         tuned = replace(tc.params.nftsm, **{n: np.asarray(v) for n, v in base[by]["gains"].items()})
         how = (f"{by}'s result, the lowest validation cost of the gradient's best iterate and the baselines "
                "(heldout.gains = \"best\")")
-    write_gains(os.path.join(out, "gains.toml"), tuned, f"ANFTSMC gains tuned by `quadftc tune {config_path}`: {how}")
+    _write_tuned(out, tuned, f"ANFTSMC gains tuned by `quadftc tune {config_path}`: {how}")
     write_gains(os.path.join(out, "initial_gains.toml"), tc.params.nftsm, "the initial gains of the tune config")
     _say(stream, f"held-out proof campaign: {tc.heldout_spec.runs} runs x {tc.cfg.horizon:g} s, initial and tuned "
                  f"gains ({how})")
@@ -147,6 +151,26 @@ def _tune(tc: TuneConfig, config_path: str, out: str, resume: bool, stream) -> d
     report = summarise(p, st, base, pair, held_cost, time.perf_counter() - t_start, by)
     write_report(out, report, st, base)
     return report
+
+
+def _write_tuned(out: str, tuned, note: str) -> None:
+    """out/gains.toml, unless out/heldout/tuned holds the proof of other gains (a folder tuned before with
+    another pick, e.g. another heldout.gains): then a ConfigError, with gains.toml left as it was."""
+    path = os.path.join(out, "gains.toml")
+    tmp = path + ".new"
+    write_gains(tmp, tuned, note)
+    manifest = os.path.join(out, "heldout", "tuned", "manifest.json")
+    try:
+        with open(manifest) as f:
+            flown = json.load(f).get("gains")
+    except (OSError, ValueError, AttributeError):
+        flown = None
+    if flown is not None and flown != read_toml(tmp):
+        os.remove(tmp)
+        raise ConfigError(f"{os.path.join(out, 'heldout')} holds the held-out proof of other tuned gains than "
+                          "this run picks (another heldout.gains, or other baselines); remove that folder to fly "
+                          "the proof again, or tune into another --out")
+    os.replace(tmp, path)
 
 
 def pick(rule: str, gradient_validation: float, baselines: dict) -> str:
@@ -208,10 +232,15 @@ def _baselines(p: Problem, tc: TuneConfig, budget_runs: float, out: str, stream)
         hist = [(k, c, b if np.isfinite(b) else None) for k, c, b in hist]
         methods[m] = {"gains": {n: np.asarray(getattr(g, n)).tolist() for n in GAIN_FIELDS}, "history": hist,
                       "n_evals": len(hist), "runs": len(hist) * p.n_runs, "wall_s": time.perf_counter() - t0,
-                      "final_train_cost": hist[-1][2], "validation": float(p.agg(val.costs)[0]),
+                      "final_train_cost": hist[-1][2], "validation": _finite(p.agg(val.costs)[0]),
                       "validation_success": float(np.mean(val.margin_min > 0))}
     results.write_json(path, {"key": key, "methods": methods})
     return methods
+
+
+def _finite(x) -> float | None:
+    x = float(x)
+    return x if np.isfinite(x) else None
 
 
 def _say(stream, msg):

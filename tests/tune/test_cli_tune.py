@@ -64,19 +64,26 @@ def test_tune_writes_the_best_iterate_and_proves_it_by_campaign(tmp_path, capsys
     cfg.write_text(dumps({**TINY, "heldout": {**TINY["heldout"], "gains": "best"}}))
     assert main(["tune", str(cfg), "--out", str(best), "--starts", "2", "--resume"]) == 0
     rb = json.loads((best / "report.json").read_text())
-    cands = {"gradient": v["best"], **{m: b["validation"] for m, b in r["baselines"].items()}}
-    by = min(cands, key=cands.get)
+    by = pick("best", v["best"], r["baselines"])  # its rules: test_pick_... below
     assert rb["heldout"]["tuned_by"] == by and rb["heldout"]["gains_rule"] == "best"
     assert rb["validation"] == v and rb["baselines"] == r["baselines"]
-    want = first if by == "gradient" else json.loads((out / "baselines.json").read_text())["methods"][by]["gains"]
-    got = load_gains(str(best / "gains.toml"), Params.paper()).nftsm
     if by == "gradient":
         assert (best / "gains.toml").read_text().splitlines()[1:] == first.splitlines()[1:]
-    else:
+    else:  # the baseline's gains, as baselines.json holds them
+        want = json.loads((out / "baselines.json").read_text())["methods"][by]["gains"]
+        got = load_gains(str(best / "gains.toml"), Params.paper()).nftsm
         assert all(np.allclose(getattr(got, n), want[n]) for n in want)
     assert f"Tuned gains: {'the gradient' if by == 'gradient' else by}" in (best / "report.md").read_text()
     man = json.loads((best / "heldout/tuned/manifest.json").read_text())
     assert man["gains"] == read_toml(str(best / "gains.toml"))
+    if by != "gradient":  # back to heldout.gains = "gradient" in that folder: its proof is of other gains
+        kept = (best / "gains.toml").read_text()
+        cfg.write_text(dumps(TINY))
+        capsys.readouterr()
+        assert main(["tune", str(cfg), "--out", str(best), "--starts", "2", "--resume"]) == 2
+        err = capsys.readouterr().err
+        assert "heldout holds the held-out proof of other tuned gains" in err and "Traceback" not in err
+        assert (best / "gains.toml").read_text() == kept and not (best / "gains.toml.new").exists()
 
 
 def test_pick_takes_the_lowest_finite_validation_cost_and_the_gradient_on_a_tie():
