@@ -10,10 +10,11 @@ from quadftc_jax.sim import simulate
 from quadftc_jax.tune import tconfig
 
 
-@pytest.mark.parametrize("name, runs, horizon", [("tune_paper", 64, 6.0), ("tune_paper_long", 512, 25.0),
+@pytest.mark.parametrize("name, runs, horizon", [("tune_paper", 64, 6.0), ("tune_paper_long", 2048, 25.0),
                                                   ("tune_motors", 512, 25.0)])
 def test_shipped_tune_configs_load(name, runs, horizon):
-    """The held-out proof campaign of the mission configs: 512 runs over the full 25 s (tune_paper: the quick one)."""
+    """The held-out proof campaign of the mission configs: 512 or 2048 runs over the full 25 s (tune_paper: the
+    quick one)."""
     tc = tconfig.load(f"sweeps/{name}.toml", None)
     assert (tc.heldout_spec.runs, tc.heldout_spec.sim.horizon, tc.cfg.horizon) == (runs, horizon, horizon)
 
