@@ -12,6 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..campaign import results, sampling
+from ..metrics import json_ready
 from ..params import SimConfig
 from ..pytree import cast_floats, replace
 from .engine import Batch, Data, evaluate, stack_gains
@@ -149,7 +150,7 @@ def _screen(p: Problem) -> tuple[dict, dict]:
     pick = top[order]
     H = p.cfg_train_final.horizon
     runs = len(zs) * p.n_runs + len(top) * p.val.n * p.cfg_full.horizon / H
-    fin = lambda x: float(x) if np.isfinite(x) else None
+    fin = lambda x: json_ready(float(x))  # None where not finite
     record = {"sets": n, "finalists": len(top), "runs": runs, "initial_train": fin(tr[0]),
               "best_train": fin(tr[top[0]]), "initial_is_finalist": bool(0 in top),
               "starts": [{"set": int(top[j]), "train": fin(tr[top[j]]), "validation": fin(val[j])} for j in order]}

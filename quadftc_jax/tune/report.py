@@ -121,6 +121,7 @@ def _tuned_by(h: dict) -> str:
 def markdown(r: dict) -> str:
     t, v, tm, h, tg = r["train"], r["validation"], r["timing"], r["heldout"], r["targets"]
     pr = h["paired"]
+    held = "this iterate" if h["tuned_by"] == "gradient" else f"{h['tuned_by']}'s result"
     lines = ["# Gain tuning report", "",
              (f"Free gains: {', '.join(r['free'])}; {t['starts']} start(s) x {t['n']} training runs, stages (first "
              f"step, horizon s) {t['stages']}, mission {t['mission_horizon_s']} s; trained with sign `{t['sign']}` "
@@ -130,8 +131,7 @@ def markdown(r: dict) -> str:
              *([f"**{t['stopped'][0].upper()}{t['stopped'][1:]}.**", ""] if t.get("stopped") else []),
              *([screen_line(t["screen"]), ""] if t.get("screen") else []),
              (f"Validation ({v['n']} runs, {v['horizon_s']} s, deployed sign): initial {_g(v['initial'])}, best "
-             f"{_g(v['best'])} at step {v['best_step']} (start {v['best_start']}); gains.toml holds "
-             f"{'this iterate' if h['tuned_by'] == 'gradient' else h['tuned_by'] + chr(39) + 's result'}."), "",
+             f"{_g(v['best'])} at step {v['best_step']} (start {v['best_start']}); gains.toml holds {held}."), "",
              (f"Gradient ({tm['runs']} runs x {tm['horizon_s']} s, remat `{tm['remat']}`): compile "
              f"{tm['grad_compile_s']:.1f} s, {tm['grad_s']:.2f} s, {tm['grad_over_forward']:.2f}x a forward pass "
              f"({tm['forward_s']:.2f} s); XLA temp memory {tm['grad_temp_bytes'] / 1e6:.1f} MB; process peak RSS "

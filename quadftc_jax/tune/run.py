@@ -18,6 +18,7 @@ import numpy as np
 
 from ..campaign import results
 from ..config import ConfigError
+from ..metrics import json_ready
 from ..pytree import replace
 from ..tables import read_toml
 from ..timing import best_of
@@ -232,15 +233,10 @@ def _baselines(p: Problem, tc: TuneConfig, budget_runs: float, out: str, stream)
         hist = [(k, c, b if np.isfinite(b) else None) for k, c, b in hist]
         methods[m] = {"gains": {n: np.asarray(getattr(g, n)).tolist() for n in GAIN_FIELDS}, "history": hist,
                       "n_evals": len(hist), "runs": len(hist) * p.n_runs, "wall_s": time.perf_counter() - t0,
-                      "final_train_cost": hist[-1][2], "validation": _finite(p.agg(val.costs)[0]),
+                      "final_train_cost": hist[-1][2], "validation": json_ready(p.agg(val.costs)[0]),
                       "validation_success": float(np.mean(val.margin_min > 0))}
     results.write_json(path, {"key": key, "methods": methods})
     return methods
-
-
-def _finite(x) -> float | None:
-    x = float(x)
-    return x if np.isfinite(x) else None
 
 
 def _say(stream, msg):
