@@ -26,6 +26,21 @@ def _reach(curve, target):
     return None
 
 
+def compare(curve, baselines: dict) -> dict:
+    """Each baseline's final training cost against the gradient's (runs, cost) curve: the gradient's runs to
+    reach it and their fraction of the baseline's runs; the target is at most 1/3. The gradient's runs are
+    float sums of per-step charges, so the comparison allows a relative 1e-9."""
+    out = {}
+    for m, b in baselines.items():
+        reach = _reach(curve, b["final_train_cost"])
+        out[m] = {"final_train_cost": b["final_train_cost"], "runs": b["runs"], "evaluations": b["n_evals"],
+                  "wall_s": b["wall_s"], "validation": b["validation"], "validation_success": b["validation_success"],
+                  "grad_runs_to_reach": reach, "budget_fraction": None if reach is None else reach / b["runs"],
+                  "target_fraction": 1.0 / 3.0,
+                  "target_met": reach is not None and reach <= b["runs"] / 3.0 * (1.0 + 1e-9)}
+    return out
+
+
 def gradient_curve(st) -> list:
     """(runs, best training cost over the starts) at each checkpoint point."""
     return [(pt["runs"], min((c for c in pt["train"] if c is not None), default=None)) for pt in st.info["points"]]
@@ -37,14 +52,7 @@ def summarise(p, st, baselines: dict, pair: dict, held_cost: np.ndarray, wall_s:
     frac = tc.spec.cvar_frac
     curve = gradient_curve(st)
     budget = st.history[-1]["runs"]
-    comparison = {}
-    for m, b in baselines.items():
-        reach = _reach(curve, b["final_train_cost"])
-        comparison[m] = {"final_train_cost": b["final_train_cost"], "runs": b["runs"], "evaluations": b["n_evals"],
-                         "wall_s": b["wall_s"], "validation": b["validation"],
-                         "validation_success": b["validation_success"],
-                         "grad_runs_to_reach": reach, "budget_fraction": None if reach is None else reach / b["runs"],
-                         "target_fraction": 1.0 / 3.0, "target_met": reach is not None and reach <= b["runs"] / 3.0}
+    comparison = compare(curve, baselines)
     cost = {"initial_mean": _f(np.mean(held_cost[0])), "tuned_mean": _f(np.mean(held_cost[1])),
             "initial_cvar": _f(cvar(held_cost[0], frac)), "tuned_cvar": _f(cvar(held_cost[1], frac))}
     red = 1.0 - cost["tuned_mean"] / cost["initial_mean"] if cost["initial_mean"] and cost["tuned_mean"] is not None \
@@ -66,7 +74,8 @@ def summarise(p, st, baselines: dict, pair: dict, held_cost: np.ndarray, wall_s:
         "dtype": tc.cfg.dtype,
         "train": {"n": p.n_runs, "starts": p.K, "stages": [[s, c.horizon] for s, c in p.stages],
                   "mission_horizon_s": p.cfg_full.horizon, "sign": p.stages[-1][1].sign,
-                  "pow_eps": p.stages[-1][1].pow_eps, "remat": p.stages[-1][1].remat, "steps": st.step,
+                  "pow_eps": p.stages[-1][1].pow_eps, "eps_start": tc.train["eps_start"],
+                  "remat": p.stages[-1][1].remat, "steps": st.step,
                   "stopped": st.info.get("stopped"), "skipped_steps": st.skipped, "screen": p.screen,
                   "dropped_runs_total": int(sum(sum(h["bad_runs"]) for h in st.history)),
                   "initial_loss": st.history[0]["loss"], "final_loss": st.history[-1]["loss"],
@@ -77,8 +86,8 @@ def summarise(p, st, baselines: dict, pair: dict, held_cost: np.ndarray, wall_s:
                        "best_start": best["start"], "last": st.info["points"][-1]["validation"]},
         "budget": {"rule": "one simulated run = one closed-loop forward rollout of the final training horizon; a "
                            "gradient of B runs at horizon h counts B x runs_per_gradient x h / H runs "
-                           "(runs_per_gradient = ceil(gradient time / forward time) measured in this run on the same "
-                           "batch, or the configured number); the screen's runs (training and validation) are "
+                           "(runs_per_gradient = gradient time / forward time, the fastest of 3 of each, measured in "
+                           "this run on the same batch, or the configured number); the screen's runs (training and validation) are "
                            "counted from step 0; checkpoint evaluations are not counted",
                    "runs_per_gradient": st.info["runs_per_gradient"], "gradient_runs": budget},
         "timing": st.info["timing"],
@@ -118,6 +127,12 @@ def _tuned_by(h: dict) -> str:
     return f"{h['tuned_by']}'s result: of the gradient's best iterate and the baselines, the lowest validation cost"
 
 
+def _eps(t: dict) -> str:
+    """How the sign's eps moved in training."""
+    e = t["eps_start"]
+    return "eps the deployed one throughout" if e == 1.0 else f"eps annealed from {e:g}x the deployed one"
+
+
 def markdown(r: dict) -> str:
     t, v, tm, h, tg = r["train"], r["validation"], r["timing"], r["heldout"], r["targets"]
     pr = h["paired"]
@@ -125,7 +140,7 @@ def markdown(r: dict) -> str:
     lines = ["# Gain tuning report", "",
              (f"Free gains: {', '.join(r['free'])}; {t['starts']} start(s) x {t['n']} training runs, stages (first "
              f"step, horizon s) {t['stages']}, mission {t['mission_horizon_s']} s; trained with sign `{t['sign']}` "
-             f"(eps annealed), pow_eps {t['pow_eps']}, remat `{t['remat']}`, {r['dtype']}; {t['steps']} steps, "
+             f"({_eps(t)}), pow_eps {t['pow_eps']}, remat `{t['remat']}`, {r['dtype']}; {t['steps']} steps, "
              f"steps with a skipped start {len(t['skipped_steps'])}, runs dropped for a non-finite gradient "
              f"{t['dropped_runs_total']}."), "",
              *([f"**{t['stopped'][0].upper()}{t['stopped'][1:]}.**", ""] if t.get("stopped") else []),
@@ -161,7 +176,7 @@ def markdown(r: dict) -> str:
     for m, b in r["baselines"].items():
         lines.append(f"| {m} | {b['runs']} | {_g(b['final_train_cost'])} | {_g(b['validation'])} | "
                      f"{_g(b['grad_runs_to_reach'], '{:.0f}')} | {_g(b['budget_fraction'], '{:.1%}')} |")
-    lines += ["", (f"Budget rule: {r['budget']['rule']}. runs_per_gradient = {r['budget']['runs_per_gradient']}; "
+    lines += ["", (f"Budget rule: {r['budget']['rule']}. runs_per_gradient = {r['budget']['runs_per_gradient']:.4g}; "
               f"gradient budget {r['budget']['gradient_runs']:.0f} runs."), "", "## Targets", ""]
     lines.append(f"- success: {tg['success']['rule']}: {'met' if tg['success']['met'] else 'NOT met'}")
     lines.append(f"- RMS position error initial / tuned = {_g(tg['rms_ratio']['value'])} (target >= 3): "

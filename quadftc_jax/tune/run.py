@@ -7,7 +7,6 @@ plots)."""
 from __future__ import annotations
 
 import json
-import math
 import os
 import resource
 import time
@@ -45,24 +44,31 @@ def write_gains(path: str, nftsm, note: str) -> None:
 
 def measure(p: Problem) -> dict:
     """Compile the gradient of the final training stage once, then time one gradient (K starts) and one
-    forward pass of the K x B runs at the same horizon (best of 2), and read the gradient's XLA memory
-    analysis. Measured in the run, on its machine: the budget's exchange rate."""
+    forward pass of the K x B runs at the same horizon (the fastest of 3 each), and read the gradient's XLA
+    memory analysis. Measured in the run, on its machine: the budget's exchange rate."""
     cfg = p.stages[-1][1]
     args = (p.u0, jnp.asarray(1.0, p.dtype), p.data, p.train, cfg, p.spec, p.reqs)
     t0 = time.perf_counter()
     compiled = loss_and_grad.lower(*args).compile()
     t_compile = time.perf_counter() - t0
     mem = compiled.memory_analysis()
-    t_grad = best_of(lambda: loss_and_grad(*args).loss)
+    t_grad = best_of(lambda: loss_and_grad(*args).loss, 3)
     g0 = [p.tc.params.nftsm] * p.K
     p.run(g0, p.train, p.cfg_train_final)  # compile
-    t_fwd = best_of(lambda: p.run(g0, p.train, p.cfg_train_final).costs, 1)
+    t_fwd = best_of(lambda: p.run(g0, p.train, p.cfg_train_final).costs, 3)
     peak_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # Linux: KiB
     return {"runs": p.K * p.n_runs, "horizon_s": cfg.horizon, "remat": cfg.remat, "grad_compile_s": t_compile,
             "grad_s": t_grad, "forward_s": t_fwd, "grad_over_forward": t_grad / t_fwd,
             "grad_temp_bytes": int(getattr(mem, "temp_size_in_bytes", 0)),
             "grad_argument_bytes": int(getattr(mem, "argument_size_in_bytes", 0)),
             "grad_output_bytes": int(getattr(mem, "output_size_in_bytes", 0)), "peak_rss_bytes": int(peak_rss)}
+
+
+def exchange_rate(timing: dict, runs_per_gradient) -> float:
+    """Forward runs one gradient of a run counts: the measured gradient / forward time ("measured", as it is:
+    rounding it up overcharged the gradient by up to one run, 14 % at the 7.01 measured once), or the
+    configured number."""
+    return float(timing["grad_over_forward"] if runs_per_gradient == "measured" else runs_per_gradient)
 
 
 def _checkpoint_points(p: Problem, st):
@@ -119,8 +125,7 @@ def _tune(tc: TuneConfig, config_path: str, out: str, resume: bool, stream) -> d
         _say(stream, f"compiled the gradient in {st.info['timing']['grad_compile_s']:.1f} s; training ...")
         st.info["norm"] = np.asarray(p.data.norm, np.float64).tolist()
         _checkpoint_points(p, st)
-    rpg = tc.gradient_free["runs_per_gradient"]
-    R = float(math.ceil(st.info["timing"]["grad_over_forward"])) if rpg == "measured" else float(rpg)
+    R = exchange_rate(st.info["timing"], tc.gradient_free["runs_per_gradient"])
     st.info["runs_per_gradient"] = R
     every = int(tc.train["eval_every"])
 

@@ -170,6 +170,9 @@ def from_dict(d: dict, starts: int | None = None) -> TuneConfig:
         raise ConfigError(f"train.rk4 = {train['rk4']!r}; expected one of {', '.join(RK4S)}")
     if not (train["eps_start"] >= 1 and 0 <= train["anneal_frac"] <= 1 and train["pow_eps"] >= 0):
         raise ConfigError("train.eps_start must be >= 1, train.anneal_frac in [0, 1], train.pow_eps >= 0")
+    if train["eps_start"] == 1 and "anneal_frac" in (d.get("train") or {}):
+        raise ConfigError("train.anneal_frac has no effect with train.eps_start = 1 (eps is the deployed one "
+                          "throughout): remove it or start eps above 1")
     obj = _table(d, "objective", {"weights": {}, "time_power": 0.0, "ppf_start": 0.8, "aggregate": "mean",
                                   "cvar_frac": 0.25, "margin_goal": 0.5, "margin_temp": 0.02,
                                   "track_from": 0.0})

@@ -47,6 +47,8 @@ def test_tune_writes_the_best_iterate_and_proves_it_by_campaign(tmp_path, capsys
     report_md = (out / "report.md").read_text()
     assert "McNemar" in report_md and "Wilson 95 %" in report_md
     assert r["train"]["stopped"] is None and "stopped" not in report_md  # an early stop is said in bold
+    assert f"eps annealed from {r['train']['eps_start']:g}x the deployed one" in report_md
+    assert "eps the deployed one throughout" in markdown({**r, "train": {**r["train"], "eps_start": 1.0}})
     assert "\n**Training stopped at step 3 of 4: why.**\n" in markdown({**r, "train": {**r["train"], "stopped":
                                                                                   "training stopped at step 3 of 4: why"}})
     sc = {"sets": 5, "finalists": 4, "runs": 18.0, "initial_train": 2.0, "best_train": 1.5,

@@ -1,5 +1,5 @@
 """The held-out proof: the campaign file written round-trips through the campaign parser; the paired
-statistics; CMA-ES and the budget."""
+statistics; CMA-ES and the budget: the gradient's exchange rate and the 1/3 comparison."""
 
 import numpy as np
 
@@ -7,6 +7,8 @@ from quadftc_jax.campaign import spec as cspec
 from quadftc_jax.tune import tconfig
 from quadftc_jax.tune.gradient_free import cmaes
 from quadftc_jax.tune.proof import dumps, paired
+from quadftc_jax.tune.report import compare
+from quadftc_jax.tune.run import exchange_rate
 
 from .conftest import TINY
 
@@ -50,3 +52,25 @@ def test_cmaes_minimises_within_its_budget_a_generation_at_a_time():
     z, hist = cmaes(many, z0, 400, 0, 0.2, 8)
     assert set(calls) == {8} and len(hist) == sum(calls) <= 400
     assert hist[-1][2] < 1e-4 and all(np.all((v >= 0) & (v <= 1)) for v in z.values())
+
+
+def test_a_gradient_costs_its_measured_ratio_not_rounded_up():
+    timing = {"grad_over_forward": 7.014}
+    assert exchange_rate(timing, "measured") == 7.014 and exchange_rate(timing, 2) == 2.0
+
+
+def test_budget_comparison_reach_at_one_third_of_the_baselines_runs():
+    step = 16 * 7.014  # one gradient step's charge, summed in float as the training loop does
+    curve, runs = [(0.0, 2.0)], 0.0
+    for s in range(1, 49):
+        runs += step
+        if s % 5 == 0:
+            curve.append((runs, 1.0 / s))
+    base = {"wall_s": 1.0, "validation": 0.5, "validation_success": 1.0}
+    exact = sum([step] * 15)  # 1/3 of 45 steps' charge, as the baseline's own count of runs
+    r = compare(curve, {"at": {**base, "final_train_cost": 1 / 15, "runs": 3 * exact, "n_evals": 1},
+                        "late": {**base, "final_train_cost": 1 / 20, "runs": 3 * exact, "n_evals": 1},
+                        "never": {**base, "final_train_cost": 0.0, "runs": 100.0, "n_evals": 1}})
+    assert r["at"]["target_met"] and abs(r["at"]["budget_fraction"] - 1 / 3) < 1e-9
+    assert not r["late"]["target_met"] and abs(r["late"]["budget_fraction"] - 4 / 9) < 1e-9
+    assert r["never"]["grad_runs_to_reach"] is None and not r["never"]["target_met"]
