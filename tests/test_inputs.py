@@ -103,7 +103,6 @@ def test_campaign_toml_refuses_infinite_or_enormous_values(tmp_path, capsys, tex
     ("[gradient_free]\nruns_per_gradient = inf\n", "runs_per_gradient"), ("[campaign]\nseed = -1\n", "campaign.seed"),
     ("[objective.weights]\npos = inf\n", "objective.weights.pos"), ("[sim]\nhorizon = 1e9\n", "sim"),
     ("[train]\nstarts = 100000\n", "train.starts"), ("[objective]\nmargin_temp = inf\n", "objective.margin_temp"),
-    ("[train]\neps_start = 1.0\nanneal_frac = 0.5\n", "train.anneal_frac"),
 ])
 def test_tune_toml_refuses_infinite_or_enormous_values(tmp_path, capsys, text, name):
     refused(capsys, ["tune", toml(tmp_path, text), "--out", tmp_path / "o"], name)

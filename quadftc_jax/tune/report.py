@@ -11,6 +11,7 @@ import numpy as np
 from ..metrics import json_ready
 from .objective import cvar
 from .plots import loss_curves
+from .tconfig import anneal_steps
 
 
 def _f(x):
@@ -75,6 +76,7 @@ def summarise(p, st, baselines: dict, pair: dict, held_cost: np.ndarray, wall_s:
         "train": {"n": p.n_runs, "starts": p.K, "stages": [[s, c.horizon] for s, c in p.stages],
                   "mission_horizon_s": p.cfg_full.horizon, "sign": p.stages[-1][1].sign,
                   "pow_eps": p.stages[-1][1].pow_eps, "eps_start": tc.train["eps_start"],
+                  "anneal_steps": anneal_steps(tc.train["anneal_frac"], tc.optimizer["steps"]),
                   "remat": p.stages[-1][1].remat, "steps": st.step,
                   "stopped": st.info.get("stopped"), "skipped_steps": st.skipped, "screen": p.screen,
                   "dropped_runs_total": int(sum(sum(h["bad_runs"]) for h in st.history)),
@@ -129,8 +131,10 @@ def _tuned_by(h: dict) -> str:
 
 def _eps(t: dict) -> str:
     """How the sign's eps moved in training."""
-    e = t["eps_start"]
-    return "eps the deployed one throughout" if e == 1.0 else f"eps annealed from {e:g}x the deployed one"
+    e, n = t["eps_start"], t["anneal_steps"]
+    if e == 1.0 or n == 0:
+        return "eps the deployed one throughout"
+    return f"eps annealed from {e:g}x the deployed one over {n} steps"
 
 
 def markdown(r: dict) -> str:

@@ -28,7 +28,7 @@ from .loop import init_state, load_checkpoint, make_optimizer, save_checkpoint, 
 from .problem import Problem, batch_of, build, cast_batch
 from .reparam import GAIN_FIELDS, z_from_gains
 from .report import screen_line, summarise, write_report
-from .tconfig import TuneConfig, load
+from .tconfig import TuneConfig, anneal_steps, load
 
 
 def write_gains(path: str, nftsm, note: str) -> None:
@@ -126,6 +126,10 @@ def _tune(tc: TuneConfig, config_path: str, out: str, resume: bool, stream) -> d
         st.info["norm"] = np.asarray(p.data.norm, np.float64).tolist()
         _checkpoint_points(p, st)
     R = exchange_rate(st.info["timing"], tc.gradient_free["runs_per_gradient"])
+    if st.history and st.info.get("runs_per_gradient", R) != R:  # its steps so far were charged the stored rate
+        raise ConfigError(f"gradient_free.runs_per_gradient gives {R:.4g} runs per gradient, but the checkpoint in "
+                          f"{out} charged its {st.step} steps {st.info['runs_per_gradient']:.4g} (another setting or "
+                          "an older quadftc): set it to that number to resume, or tune into another --out")
     st.info["runs_per_gradient"] = R
     every = int(tc.train["eval_every"])
 
@@ -133,7 +137,7 @@ def _tune(tc: TuneConfig, config_path: str, out: str, resume: bool, stream) -> d
         if s.step % every == 0 or s.step == steps:
             _checkpoint_points(p, s)
 
-    anneal = round(tc.train["anneal_frac"] * steps)
+    anneal = anneal_steps(tc.train["anneal_frac"], steps)
     st = train(st, opt, p, steps, float(tc.train["eps_start"]), anneal, R,
                checkpoint=lambda s: save_checkpoint(ckpt, s, tc.fingerprint()),
                checkpoint_every=int(o["checkpoint_every"]), on_step=on_step, stream=stream)

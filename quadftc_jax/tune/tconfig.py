@@ -170,9 +170,6 @@ def from_dict(d: dict, starts: int | None = None) -> TuneConfig:
         raise ConfigError(f"train.rk4 = {train['rk4']!r}; expected one of {', '.join(RK4S)}")
     if not (train["eps_start"] >= 1 and 0 <= train["anneal_frac"] <= 1 and train["pow_eps"] >= 0):
         raise ConfigError("train.eps_start must be >= 1, train.anneal_frac in [0, 1], train.pow_eps >= 0")
-    if train["eps_start"] == 1 and "anneal_frac" in (d.get("train") or {}):
-        raise ConfigError("train.anneal_frac has no effect with train.eps_start = 1 (eps is the deployed one "
-                          "throughout): remove it or start eps above 1")
     obj = _table(d, "objective", {"weights": {}, "time_power": 0.0, "ppf_start": 0.8, "aggregate": "mean",
                                   "cvar_frac": 0.25, "margin_goal": 0.5, "margin_temp": 0.02,
                                   "track_from": 0.0})
@@ -201,6 +198,13 @@ def from_dict(d: dict, starts: int | None = None) -> TuneConfig:
     number(opt["steps"], "optimizer.steps", 1, MAX_TUNE_RUNS, integer=True)
     number(opt["checkpoint_every"], "optimizer.checkpoint_every", 0, integer=True)
     make_optimizer(opt["name"], opt["learning_rate"], opt["schedule"], opt["steps"], opt["clip_norm"])
+    typed = d.get("train") or {}
+    if train["eps_start"] == 1 and "anneal_frac" in typed:
+        raise ConfigError("train.anneal_frac has no effect with train.eps_start = 1 (eps is the deployed one "
+                          "throughout): remove it or start eps above 1")
+    if train["eps_start"] != 1 and "eps_start" in typed and anneal_steps(train["anneal_frac"], opt["steps"]) == 0:
+        raise ConfigError(f"train.eps_start = {train['eps_start']!r} has no effect: train.anneal_frac x "
+                          f"optimizer.steps rounds to 0 annealing steps (eps is the deployed one throughout)")
     gains = _table(d, "gains", {"free": list(TUNABLE), "bounds": {}, "initial": {}})
     free = gains["free"]
     if not free or any(n not in TUNABLE for n in free) or len(set(free)) != len(free):
@@ -245,6 +249,11 @@ def from_dict(d: dict, starts: int | None = None) -> TuneConfig:
                       initial=initial, train={**train, "horizon": h}, heldout=heldout,
                       weights=tuple(float(weights[k]) for k in TERMS), spec=spec, optimizer=opt, free=ordered,
                       bounds=bounds, gradient_free=gf)
+
+
+def anneal_steps(anneal_frac: float, steps: int) -> int:
+    """Steps over which the sign's eps goes from eps_start x the deployed eps to the deployed one."""
+    return round(anneal_frac * steps)
 
 
 def load(path: str, starts: int | None = None) -> TuneConfig:

@@ -47,8 +47,9 @@ def test_tune_writes_the_best_iterate_and_proves_it_by_campaign(tmp_path, capsys
     report_md = (out / "report.md").read_text()
     assert "McNemar" in report_md and "Wilson 95 %" in report_md
     assert r["train"]["stopped"] is None and "stopped" not in report_md  # an early stop is said in bold
-    assert f"eps annealed from {r['train']['eps_start']:g}x the deployed one" in report_md
-    assert "eps the deployed one throughout" in markdown({**r, "train": {**r["train"], "eps_start": 1.0}})
+    assert f"eps annealed from 2x the deployed one over {r['train']['anneal_steps']} steps" in report_md
+    for kw in ({"eps_start": 1.0}, {"anneal_steps": 0}):
+        assert "eps the deployed one throughout" in markdown({**r, "train": {**r["train"], **kw}})
     assert "\n**Training stopped at step 3 of 4: why.**\n" in markdown({**r, "train": {**r["train"], "stopped":
                                                                                   "training stopped at step 3 of 4: why"}})
     sc = {"sets": 5, "finalists": 4, "runs": 18.0, "initial_train": 2.0, "best_train": 1.5,
@@ -60,6 +61,12 @@ def test_tune_writes_the_best_iterate_and_proves_it_by_campaign(tmp_path, capsys
     assert main(["tune", str(cfg), "--out", str(out), "--starts", "2", "--resume"]) == 0  # finished: all reused
     assert (out / "gains.toml").read_text() == first
     assert "resuming" in capsys.readouterr().out
+    # its steps were charged 2 runs per gradient: another rate cannot resume them
+    cfg.write_text(dumps({**TINY, "gradient_free": {**TINY["gradient_free"], "runs_per_gradient": 3}}))
+    assert main(["tune", str(cfg), "--out", str(out), "--starts", "2", "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert "gradient_free.runs_per_gradient gives 3 runs per gradient" in err and "charged its 4 steps 2" in err
+    assert "Traceback" not in err and (out / "gains.toml").read_text() == first
     # heldout.gains = "best": the same training and baselines (resumed, cached), the proof flies the pick
     best = tmp_path / "best"
     shutil.copytree(out, best, ignore=shutil.ignore_patterns("heldout"))

@@ -60,16 +60,16 @@ def test_a_gradient_costs_its_measured_ratio_not_rounded_up():
 
 
 def test_budget_comparison_reach_at_one_third_of_the_baselines_runs():
-    step = 16 * 7.014  # one gradient step's charge, summed in float as the training loop does
+    step = 16 * 7.01  # one gradient step's charge, summed in float as the training loop does
     curve, runs = [(0.0, 2.0)], 0.0
     for s in range(1, 49):
         runs += step
         if s % 5 == 0:
             curve.append((runs, 1.0 / s))
+    assert curve[3][0] > 45 * step / 3  # the sum of 15 charges lies an ulp above 1/3 of 45 steps' runs
     base = {"wall_s": 1.0, "validation": 0.5, "validation_success": 1.0}
-    exact = sum([step] * 15)  # 1/3 of 45 steps' charge, as the baseline's own count of runs
-    r = compare(curve, {"at": {**base, "final_train_cost": 1 / 15, "runs": 3 * exact, "n_evals": 1},
-                        "late": {**base, "final_train_cost": 1 / 20, "runs": 3 * exact, "n_evals": 1},
+    r = compare(curve, {"at": {**base, "final_train_cost": 1 / 15, "runs": 45 * step, "n_evals": 1},
+                        "late": {**base, "final_train_cost": 1 / 20, "runs": 45 * step, "n_evals": 1},
                         "never": {**base, "final_train_cost": 0.0, "runs": 100.0, "n_evals": 1}})
     assert r["at"]["target_met"] and abs(r["at"]["budget_fraction"] - 1 / 3) < 1e-9
     assert not r["late"]["target_met"] and abs(r["late"]["budget_fraction"] - 4 / 9) < 1e-9

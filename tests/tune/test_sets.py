@@ -55,6 +55,8 @@ def _with(section, **kw):
     (_with("objective", track_from=0.2), "objective.track_from"),  # the 0.2 s horizon: no sample left
     ({**_with("train", curriculum=[0.1]), "objective": {"track_from": 0.15}}, "objective.track_from"),
     ({**TINY, "sample": {}}, "unknown section"),
+    (_with("train", eps_start=1.0), "train.anneal_frac"),  # TINY sets anneal_frac: no effect at eps_start 1
+    (_with("train", anneal_frac=0.1), "train.eps_start"),  # 0.1 x 4 steps rounds to no annealing step
 ])
 def test_bad_configs_are_refused_naming_the_field(d, match):
     with pytest.raises(ConfigError, match=match):
