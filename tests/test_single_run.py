@@ -11,8 +11,9 @@ def test_the_option_is_used_where_xla_has_it():
     single_run.supported.cache_clear()
     assert single_run.supported()  # jaxlib 0.10: the option exists
     f = single_run.Jit(lambda x, n: jnp.sin(x) * n, static_argnums=1)
-    text = f.lower(jnp.arange(3.0), 2).compile().as_text()
-    assert text and np.allclose(f(jnp.arange(3.0), 2), 2 * np.sin(np.arange(3.0)), rtol=1e-6)
+    assert f._jit() is f._with  # the program jitted with OPTIONS
+    assert f.lower(jnp.arange(3.0), 2).compile().as_text()
+    assert np.allclose(f(jnp.arange(3.0), 2), 2 * np.sin(np.arange(3.0)), rtol=1e-6)
 
 
 def test_an_xla_without_the_option_compiles_with_its_default(monkeypatch):
@@ -21,6 +22,6 @@ def test_an_xla_without_the_option_compiles_with_its_default(monkeypatch):
     try:
         assert not single_run.supported()
         f = single_run.Jit(lambda x: x + 1.0)
-        assert float(f(jnp.float32(1.0))) == 2.0
+        assert f._jit() is f._plain and float(f(jnp.float32(1.0))) == 2.0
     finally:
         single_run.supported.cache_clear()

@@ -65,9 +65,8 @@ def measure(p: Problem) -> dict:
 
 
 def exchange_rate(timing: dict, runs_per_gradient) -> float:
-    """Forward runs one gradient of a run counts: the measured gradient / forward time ("measured", as it is:
-    rounding it up overcharged the gradient by up to one run, 14 % at the 7.01 measured once), or the
-    configured number."""
+    """Forward runs one gradient of a run counts: the measured gradient / forward time as it is ("measured",
+    not rounded), or the configured number."""
     return float(timing["grad_over_forward"] if runs_per_gradient == "measured" else runs_per_gradient)
 
 
