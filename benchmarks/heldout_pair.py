@@ -1,5 +1,5 @@
 """The paired held-out proof of `quadftc tune` for any gain set: a tune config's held-out campaign flown with its
-initial gains and with GAINS (a gains file's [nftsm] table, or a gradient-free baseline's result in a tune
+initial gains and with GAINS (a gains file's table of the tuned group, or a gradient-free baseline's result in a tune
 folder's baselines.json), then paired run by run as report.md pairs the tuned gains (tune/proof.py), with the
 held-out mean cost (deployed sign).
 
@@ -24,30 +24,30 @@ from quadftc_jax.tune.problem import build
 from quadftc_jax.tune.run import prove, write_gains
 
 
-def gains_of(arg: str) -> dict:
-    """{field: values} of a gains file, or of ``baselines.json:METHOD``."""
+def gains_of(arg: str, group: str) -> dict:
+    """{field: values} of a gains file's [group], or of ``baselines.json:METHOD``."""
     if ":" in arg and arg.split(":")[0].endswith(".json"):
         path, method = arg.rsplit(":", 1)
         with open(path) as f:
             return json.load(f)["methods"][method]["gains"]
     with open(arg, "rb") as f:
-        return tomllib.load(f)["nftsm"]
+        return tomllib.load(f)[group]
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("config", help="a quadftc tune config (a file or a shipped config's name)")
-    ap.add_argument("gains", help="a gains TOML ([nftsm]) or BASELINES_JSON:METHOD (cmaes, tpe)")
+    ap.add_argument("gains", help="a gains TOML ([nftsm], or the tuned group) or BASELINES_JSON:METHOD (cmaes, tpe)")
     ap.add_argument("--out", default="results/heldout_pair")
     a = ap.parse_args()
     raw = read_toml(configs.resolve(a.config))
     # the held-out cost needs the normalisers only (initial gains on the training runs), not the screen
     tc = tconfig.from_dict({**raw, "train": {k: v for k, v in raw.get("train", {}).items() if k != "screen"}})
-    g = gains_of(a.gains)
-    tuned = replace(tc.params.nftsm, **{k: np.asarray(v, float) for k, v in g.items()})
+    g = gains_of(a.gains, tc.space.group)
+    tuned = replace(tc.base, **{k: np.asarray(v, float) for k, v in g.items()})
     os.makedirs(a.out, exist_ok=True)
-    write_gains(os.path.join(a.out, "initial_gains.toml"), tc.params.nftsm, f"the initial gains of {a.config}")
-    write_gains(os.path.join(a.out, "gains.toml"), tuned, f"the gains of {a.gains}")
+    write_gains(os.path.join(a.out, "initial_gains.toml"), tc.base, f"the initial gains of {a.config}", tc.space)
+    write_gains(os.path.join(a.out, "gains.toml"), tuned, f"the gains of {a.gains}", tc.space)
     with jax.enable_x64(tc.cfg.dtype == "float64"):
         pair, costs = prove(build(tc), tuned, a.out, True, True)
     cost = np.mean(costs, axis=1)

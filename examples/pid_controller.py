@@ -20,7 +20,7 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
-from quadftc_jax.interface import Controller, Inner, Nominal, Outer
+from quadftc_jax.interface import Controller, Inner, Nominal, Outer, around
 from quadftc_jax.pytree import pytree_dataclass
 
 GROUP = "pid"  # its gains group: Params.plugins["pid"], [pid] in a gains file, [gains.pid] in a run file
@@ -85,5 +85,4 @@ def validate(params) -> None:
 PID = Controller(name="pid", label="cascaded PID (example)", color="tab:purple", gains=GROUP,
                  sweep={f: AXES for f in ("k_p", "k_i", "k_d", "k_R", "k_W")}, uses_estimate=False,
                  init=init, outer=outer, inner=inner, validate=validate, start_checks=lambda p, s, e0, nom: [],
-                 defaults=defaults, tunable={"k_p": (1.0, 200.0), "k_i": (0.0, 100.0), "k_d": (1.0, 100.0),
-                                             "k_R": (0.1, 100.0), "k_W": (0.01, 10.0)})
+                 defaults=defaults, tunable=lambda p: around(p.plugins[GROUP], ("k_p", "k_i", "k_d", "k_R", "k_W")))

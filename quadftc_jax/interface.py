@@ -17,6 +17,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
+import numpy as np
+
 
 class Nominal(NamedTuple):
     """Take-off mass and inertia (t = 0): the model of ASMC and SE(3), ANFTSMC's initial estimates [D9, D14]."""
@@ -106,7 +108,16 @@ class Controller(NamedTuple):
     start_checks: Callable  # (params, scen, e0 (..., 3), nominal) -> [(ok (...,) bool, message)] (host, numpy)
     defaults: Callable | None = None  # (params) -> its gains pytree for that vehicle (host, numpy, one run), put
     #                                   in Params.plugins[gains] when absent; None: a gains group of Params
-    tunable: dict = {}  # noqa: RUF012 (read only)  gain field -> (low, high) default bounds of a tuner
+    tunable: dict | Callable = {}  # noqa: RUF012 (read only)  the fields `quadftc tune` may tune, with its default
+    #   search box: {gain field: (low, high)} (numbers or per-channel lists), or (params) -> that dict for the
+    #   gains and vehicle of params (e.g. ``around``); low > 0 searches log-uniformly
+
+
+def around(gains, fields, low: float = 0.1, high: float = 10.0) -> dict:
+    """A default search box {field: (low x g, high x g)} around the gains ``gains`` (a gains pytree, one run):
+    for ``Controller.tunable`` of a law whose gains scale with the vehicle (each gain must be > 0)."""
+    return {f: (low * np.asarray(getattr(gains, f), np.float64), high * np.asarray(getattr(gains, f), np.float64))
+            for f in fields}
 
 
 class Estimator(NamedTuple):

@@ -145,17 +145,21 @@ def source_of(what: str, name: str) -> str:
 
 
 @functools.cache
-def _resolve(what: str, name: str):
+def _resolve(what: str, name: str) -> tuple[str, object]:
+    """(source, declaration) of ``name``, imported and type-checked once per process."""
     source = source_of(what, name)
     obj = _load(what, name, source)
-    if source == _TABLES[what].get(name):
-        return obj
-    return _register(what, name, source, _check_type(what, name, source, obj))
+    return source, obj if source == _TABLES[what].get(name) else _check_type(what, name, source, obj)
 
 
 def _get(what: str, name: str):
+    """The declaration ``name`` names; one from outside answers to its own name from then on (registered again
+    after a forget of the loaded table, as the tests do between files)."""
     held = _LOADED[what].get(name)
-    return held[1] if held is not None else _resolve(what, name)
+    if held is not None:
+        return held[1]
+    source, obj = _resolve(what, name)
+    return obj if source == _TABLES[what].get(name) else _register(what, name, source, obj)
 
 
 def controller(name: str):

@@ -11,7 +11,7 @@ import numpy as np
 from quadftc_jax.control.nftsm import attitude_law, position_law, sliding_terms, split_gains
 from quadftc_jax.control.ppf import transform
 from quadftc_jax.control.surrogate import PLAIN, SIGN_FUNCTIONS, smooth_powers
-from quadftc_jax.interface import Command, Controller, Errors, Estimate, Inner, Nominal, Outer
+from quadftc_jax.interface import Command, Controller, Errors, Estimate, Inner, Nominal, Outer, around
 from quadftc_jax.model.dynamics import inertia_ratios
 from quadftc_jax.model.faults import CHANNELS
 
@@ -102,4 +102,6 @@ def start_checks(p, scen, e0, nom: Nominal) -> list:
 ANFTSMC = Controller(
     name="anftsmc", label="ANFTSMC (proposed)", color="tab:blue", gains="nftsm",
     sweep={f: AXES if f == "c" else CHANNELS for f in ("alpha", "beta", "k1", "k2", "q", "p", "delta", "c", "eps")},
-    uses_estimate=True, init=init, outer=outer, inner=inner, validate=validate, start_checks=start_checks)
+    uses_estimate=True, init=init, outer=outer, inner=inner, validate=validate, start_checks=start_checks,
+    tunable=lambda p: {"alpha": (1.0, 4.0), "beta": (1.0, 2.0),
+                       **around(p.nftsm, ("k1", "k2", "q", "p", "delta", "c"), 1e-2, 1e2)})

@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from quadftc_jax.control.surrogate import SIGN_FUNCTIONS
-from quadftc_jax.interface import Command, Controller, Errors, Estimate, Inner, Nominal, Outer
+from quadftc_jax.interface import Command, Controller, Errors, Estimate, Inner, Nominal, Outer, around
 from quadftc_jax.model.dynamics import gyro, inertia_ratios
 from quadftc_jax.model.faults import CHANNELS
 
@@ -66,4 +66,5 @@ def validate(p) -> None:
 
 ASMC = Controller(name="asmc", label="ASMC (baseline)", color="tab:red", gains="asmc",
                   sweep={f: CHANNELS for f in ("c", "lam", "gamma", "k0", "eps")}, uses_estimate=False,
-                  init=init, outer=outer, inner=inner, validate=validate, start_checks=lambda p, s, e0, nom: [])
+                  init=init, outer=outer, inner=inner, validate=validate, start_checks=lambda p, s, e0, nom: [],
+                  tunable=lambda p: around(p.asmc, ("c", "lam", "gamma", "k0")))

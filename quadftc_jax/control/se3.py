@@ -16,7 +16,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from quadftc_jax.interface import Command, Controller, Errors, Estimate, Inner, Nominal, Outer
+from quadftc_jax.interface import Command, Controller, Errors, Estimate, Inner, Nominal, Outer, around
 from quadftc_jax.model.dynamics import rotation
 from quadftc_jax.numerics import sincos, usum
 
@@ -75,4 +75,4 @@ def validate(p) -> None:
 SE3 = Controller(name="se3", label="SE(3) geometric (Lee 2010)", color="tab:green", gains="se3",
                  sweep={f: AXES for f in ("k_x", "k_v", "k_R", "k_W")}, uses_estimate=False,
                  init=lambda params, nom: None, outer=outer, inner=inner, validate=validate,
-                 start_checks=lambda p, s, e0, nom: [])
+                 start_checks=lambda p, s, e0, nom: [], tunable=lambda p: around(p.se3, ("k_x", "k_v", "k_R", "k_W")))

@@ -319,7 +319,8 @@ def cmd_tune(args) -> int:
 
     check_out(args.out)
     t0 = time.perf_counter()
-    r = tune(args.config, args.out, resume=args.resume, starts=args.starts, stream=sys.stdout)
+    r = tune(args.config, args.out, resume=args.resume, starts=args.starts, controller=args.controller,
+             stream=sys.stdout)
     say(f"tune: done in {time.perf_counter() - t0:.0f} s")
     s = r["heldout"]["paired"]["success"]
     print(f"held-out success {100 * s['initial']['rate']:.1f}% -> {100 * s['tuned']['rate']:.1f}% "
@@ -516,12 +517,14 @@ def build_parser() -> argparse.ArgumentParser:
                         epilog=examples("quadftc plot results/faults_mc"))
     pl.add_argument("dir", help="a campaign's results folder")
     pl.set_defaults(func=cmd_plot)
-    t = sub.add_parser("tune", help="tune the ANFTSMC gains by gradient descent through the simulation (optax)",
-                       description="Gradient descent on the gains through the closed loop over a scenario "
+    t = sub.add_parser("tune", help="tune a controller's gains by gradient descent through the simulation (optax)",
+                       description="Gradient descent on a controller's gains (any that declares tunable gains: "
+                                   "ANFTSMC, ASMC, SE(3), a plug-in) through the closed loop over a scenario "
                                    "distribution, CMA-ES and Optuna TPE (the tune extra) at the same simulation "
                                    "budget, then a paired held-out campaign of the initial against the tuned gains: "
                                    "gains.toml, report.md / report.json, loss_curve.png, heldout/.",
                        epilog=examples("quadftc tune --out results/tune",
+                                       "quadftc tune --controller se3 --out results/tune_se3",
                                        "quadftc tune tune_paper_long --out results/tune_long --resume"))
     t.add_argument("config", nargs="?", default=DEFAULT_TUNE,
                    help="tune config, a file or a shipped config's name (default: %(default)s)")
@@ -530,6 +533,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--starts", type=int, default=None, metavar="K",
                    help="K optimisations from different initial gains in one vmapped program (default: train.starts "
                         "of the config)")
+    t.add_argument("--controller", default=None, metavar="C",
+                   help="the tuned controller: a name (quadftc controllers) or a spec 'mypkg.pid:PID' / 'path.py:PID' "
+                        "(default: gains.controller of the config, anftsmc)")
     t.set_defaults(func=cmd_tune)
     from quadftc_jax.falsify.cli import add_parser as add_falsify
 

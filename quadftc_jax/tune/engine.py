@@ -10,25 +10,25 @@ is non-finite is dropped from its start's batch gradient (weight 0) and counted,
 from __future__ import annotations
 
 from functools import partial
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from quadftc_jax.loop.sim import rollout
-from quadftc_jax.model.params import NFTSMGains, Params, SimConfig
+from quadftc_jax.model.params import Params, SimConfig, with_gains
 from quadftc_jax.model.scenarios import Scenario
 from quadftc_jax.pytree import replace
 from quadftc_jax.tune.objective import ObjectiveSpec, aggregate, cost, terms
-from quadftc_jax.tune.reparam import to_gains
+from quadftc_jax.tune.reparam import Space, to_gains
 from quadftc_jax.verdicts.requirements import Requirements, margins
 
 
 class Data(NamedTuple):
     """Array inputs shared by the training and evaluation calls."""
 
-    nftsm: NFTSMGains  # initial gains (fixed ones, eps at its deployed value), in the simulation dtype
+    base: Any  # initial gains of the tuned group (fixed ones, eps at its deployed value), in the simulation dtype
     bounds: dict  # free gain name -> (lo, hi) arrays
     weights: jnp.ndarray  # (7,) term weights
     norm: jnp.ndarray  # (7,) term normalisers
@@ -54,18 +54,19 @@ class GradOut(NamedTuple):
     ok: jnp.ndarray  # (K, B) bool: finite cost and gradient
 
 
-def _fly(nftsm, p: Params, s, k, cfg: SimConfig, spec: ObjectiveSpec, reqs: Requirements):
-    """(Record, terms (7,), smooth margins, p) of one run with gains ``nftsm``."""
-    p = replace(p, nftsm=nftsm)
+def _fly(gains, p: Params, s, k, cfg: SimConfig, spec: ObjectiveSpec, reqs: Requirements, space: Space):
+    """(Record, terms (7,)) of one run with ``gains`` (the tuned group's)."""
+    p = with_gains(p, space.group, gains)
     rec, _ = rollout(p, s, k, cfg)
     m = margins(rec, s, p.ppf, p.actuators, cfg.horizon, reqs, spec.margin_temp)
     return rec, terms(rec, p.ppf, cfg.horizon, spec, m.min)
 
 
-def _batch(u, eps_scale, data: Data, batch: Batch, cfg, spec, reqs):
+def _batch(u, eps_scale, data: Data, batch: Batch, cfg, spec, reqs, space: Space):
     def run_cost(uu, p, s, k):
-        n = to_gains(uu, data.nftsm, data.bounds)
-        _, tv = _fly(replace(n, eps=n.eps * eps_scale), p, s, k, cfg, spec, reqs)
+        n = to_gains(space, uu, data.base, data.bounds)
+        n = replace(n, eps=n.eps * eps_scale) if hasattr(n, "eps") else n  # the sign's boundary layer, annealed
+        _, tv = _fly(n, p, s, k, cfg, spec, reqs, space)
         return cost(tv, data.weights, data.norm), tv
 
     vg = jax.vmap(jax.value_and_grad(run_cost, has_aux=True), in_axes=(None, 0, 0, 0))
@@ -78,13 +79,13 @@ def _batch(u, eps_scale, data: Data, batch: Batch, cfg, spec, reqs):
     return GradOut(aggregate(c, spec), G, c, tv, ok)
 
 
-@partial(jax.jit, static_argnums=(4, 5, 6))
+@partial(jax.jit, static_argnums=(4, 5, 6, 7))
 def loss_and_grad(u, eps_scale, data: Data, batch: Batch, cfg: SimConfig, spec: ObjectiveSpec,
-                  reqs: Requirements) -> GradOut:
+                  reqs: Requirements, space: Space) -> GradOut:
     """Batch losses and their gradients in the unconstrained u of K starts (every leaf of u with a leading
     (K,) axis); the batch is shared by the starts."""
-    return jax.vmap(_batch, in_axes=(0, None, None, None, None, None, None))(u, eps_scale, data, batch, cfg, spec,
-                                                                             reqs)
+    return jax.vmap(_batch, in_axes=(0, None, None, None, None, None, None, None))(u, eps_scale, data, batch, cfg,
+                                                                                   spec, reqs, space)
 
 
 class EvalOut(NamedTuple):
@@ -93,18 +94,19 @@ class EvalOut(NamedTuple):
     margin_min: np.ndarray  # (G, B) exact smallest requirement margin (> 0: every requirement held)
 
 
-@partial(jax.jit, static_argnums=(5, 6, 7))
-def _evaluate(nftsm, data: Data, params, scen, keys, cfg: SimConfig, spec: ObjectiveSpec, reqs: Requirements):
+@partial(jax.jit, static_argnums=(5, 6, 7, 8))
+def _evaluate(gains, data: Data, params, scen, keys, cfg: SimConfig, spec: ObjectiveSpec, reqs: Requirements,
+              space: Space):
     def one(n, p, s, k):
-        rec, tv = _fly(n, p, s, k, cfg, spec, reqs)
+        rec, tv = _fly(n, p, s, k, cfg, spec, reqs, space)
         exact = margins(rec, s, p.ppf, p.actuators, cfg.horizon, reqs, 0.0).min
         return cost(tv, data.weights, data.norm), tv, exact
 
-    return jax.vmap(one)(nftsm, params, scen, keys)
+    return jax.vmap(one)(gains, params, scen, keys)
 
 
 def evaluate(gain_sets, data: Data, batch: Batch, cfg: SimConfig, spec: ObjectiveSpec, reqs: Requirements,
-             chunk: int) -> EvalOut:
+             chunk: int, space: Space) -> EvalOut:
     """Forward runs only: each of G gain sets (a leading (G,) axis on every leaf of ``gain_sets``) flies
     every run of ``batch``. The G x B runs go through in fixed chunks of ``chunk`` (the last one padded),
     so one compile serves any G and B."""
@@ -114,11 +116,12 @@ def evaluate(gain_sets, data: Data, batch: Batch, cfg: SimConfig, spec: Objectiv
         flat = np.minimum(np.arange(i0, i0 + chunk), G * B - 1)
         g, r = flat // B, flat % B
         outs.append(_evaluate(jax.tree_util.tree_map(lambda x, g=g: x[g], gain_sets), data,
-                              *(jax.tree_util.tree_map(lambda x, r=r: x[r], t) for t in batch), cfg, spec, reqs))
+                              *(jax.tree_util.tree_map(lambda x, r=r: x[r], t) for t in batch), cfg, spec, reqs,
+                              space))
     cat = [np.concatenate([np.asarray(o[j]) for o in outs])[: G * B] for j in range(3)]
     return EvalOut(*(x.reshape((G, B) + x.shape[1:]) for x in cat))
 
 
 def stack_gains(gains: list):
-    """G gain sets (NFTSMGains) stacked on a leading (G,) axis."""
+    """G gain sets (pytrees of one gains group) stacked on a leading (G,) axis."""
     return jax.tree_util.tree_map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]), *gains)

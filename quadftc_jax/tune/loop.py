@@ -143,7 +143,7 @@ def train(st: TrainState, opt, problem, steps: int, eps_start: float, anneal_ste
         scale = eps_scale(k, eps_start, anneal_steps)
         cfg = problem.cfg_at(k)
         out = loss_and_grad(st.u, jnp.asarray(scale, problem.dtype), problem.data, problem.train, cfg,
-                            problem.spec, problem.reqs)
+                            problem.spec, problem.reqs, problem.tc.space)
         loss = np.asarray(out.loss, np.float64)
         gnorm = np.asarray(jax.vmap(optax.tree.norm)(out.grad), np.float64)
         n_bad = (problem.n_runs - np.sum(np.asarray(out.ok), axis=1)).astype(int)

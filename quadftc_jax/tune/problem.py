@@ -83,10 +83,10 @@ class Problem:
         return [c for first, c in self.stages if first <= step][-1]
 
     def gains(self, u):
-        """Deployed gains (NFTSMGains, numpy float64) of one iterate (u without the K axis)."""
+        """Deployed gains (the tuned group's pytree, numpy float64) of one iterate (u without the K axis)."""
         with jax.enable_x64(True):
-            g = to_gains({k: jnp.asarray(v, jnp.float64) for k, v in u.items()},
-                         cast_floats(self.tc.params.nftsm, jnp.float64),
+            g = to_gains(self.tc.space, {k: jnp.asarray(v, jnp.float64) for k, v in u.items()},
+                         cast_floats(self.tc.base, jnp.float64),
                          jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float64), self.bounds))
             return jax.tree_util.tree_map(lambda x: np.asarray(x, np.float64), g)
 
@@ -94,7 +94,7 @@ class Problem:
         """Deployed gains (numpy float64) of box coordinates z (the gradient-free methods' search space)."""
         with jax.enable_x64(True):
             f64 = lambda t: jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float64), t)
-            g = gains_from_z(f64(z), f64(self.tc.params.nftsm), f64(self.bounds))
+            g = gains_from_z(self.tc.space, f64(z), f64(self.tc.base), f64(self.bounds))
             return jax.tree_util.tree_map(lambda x: np.asarray(x, np.float64), g)
 
     def agg(self, costs: np.ndarray) -> np.ndarray:
@@ -106,13 +106,13 @@ class Problem:
         """Forward evaluation (EvalOut, (G, B) arrays) of G gain sets on every run of ``batch``."""
         with jax.enable_x64(self.cfg_full.dtype == "float64"):
             return evaluate(cast_floats(stack_gains(gains), self.dtype), self.data, batch, cfg, self.spec, self.reqs,
-                            int(self.tc.train["chunk"]))
+                            int(self.tc.train["chunk"]), self.tc.space)
 
 
 def _starts(tc: TuneConfig, bounds: dict, K: int) -> dict:
     """u of the K starts: start 0 is the initial gains; start k >= 1 moves each box coordinate by
     N(0, start_spread) (seeded by k), clipped to [0.02, 0.98]."""
-    z0 = z_from_gains(tc.params.nftsm, tc.free, bounds)
+    z0 = z_from_gains(tc.space, tc.base, bounds)
     zs = [z0]
     for k in range(1, K):
         rng = np.random.default_rng(np.random.SeedSequence([int(tc.train_spec.seed), k]))
@@ -139,7 +139,7 @@ def _screen(p: Problem) -> tuple[dict, dict]:
     tc, K = p.tc, p.K
     n = int(tc.train["screen"])
     rng = np.random.default_rng(np.random.SeedSequence([int(tc.train_spec.seed), n]))
-    z0 = z_from_gains(tc.params.nftsm, tc.free, p.bounds)
+    z0 = z_from_gains(tc.space, tc.base, p.bounds)
     zs = [z0] + [_grouped(rng, z0) for _ in range(n)]
     gains = [p.gains_z(z) for z in zs]
     finite = lambda c: np.where(np.isfinite(c), c, np.inf)
@@ -197,7 +197,7 @@ def build(tc: TuneConfig, screen_cache: str | None = None) -> Problem:
     cfg_final = replace(mission, horizon=h, pow_eps=0.0, remat="none")
     cfg_full = replace(mission, pow_eps=0.0, remat="none")
     try:
-        bounds = check_bounds(tc.free, tc.bounds, tc.params.nftsm)
+        bounds = check_bounds(tc.free, tc.bounds, tc.base, tc.space.group)
     except ValueError as e:
         raise ValueError(f"gains: {e}") from e
     train, ttab = batch_of(tc.train_spec, tc.params)
@@ -205,7 +205,7 @@ def build(tc: TuneConfig, screen_cache: str | None = None) -> Problem:
     dtype = mission.jnp_dtype
     with jax.enable_x64(mission.dtype == "float64"):
         data = Data(
-            cast_floats(tc.params.nftsm, dtype),
+            cast_floats(tc.base, dtype),
             jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), bounds),
             jnp.asarray(tc.weights, dtype),
             jnp.ones(len(TERMS), dtype),
@@ -225,7 +225,7 @@ def build(tc: TuneConfig, screen_cache: str | None = None) -> Problem:
             bounds,
         )
         # normalisers: the initial gains' mean terms on the training set, deployed sign (ppf, crash, margin: 1)
-        base_terms = p.run([tc.params.nftsm], p.train, cfg_final).terms[0].mean(0)
+        base_terms = p.run([tc.base], p.train, cfg_final).terms[0].mean(0)
         norm = np.ones(len(TERMS))
         norm[:4] = np.maximum(base_terms[:4], 1e-12)
         p.data = data._replace(norm=jnp.asarray(norm, dtype))

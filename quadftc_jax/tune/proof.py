@@ -43,7 +43,7 @@ def dumps(d: dict) -> str:
     return "\n".join(lines)
 
 
-def fly(spec, out: str, gains_paths: dict, chunk: int, resume: bool, progress: bool) -> dict:
+def fly(spec, out: str, gains_paths: dict, chunk: int, resume: bool, progress: bool, controller: str) -> dict:
     """Fly the held-out campaign once per gain set into out/<name>; returns {name: runs.csv columns}.
     The campaign file is written to out/campaign.toml (``quadftc campaign`` can fly it again)."""
     os.makedirs(out, exist_ok=True)
@@ -57,12 +57,12 @@ def fly(spec, out: str, gains_paths: dict, chunk: int, resume: bool, progress: b
         campaign.run(spec, d, config_path=cpath, gains_path=g, resume=resume and os.path.exists(d),
                      chunk=chunk or None, progress=progress)
         cols[name] = results.read_runs_csv(os.path.join(d, "runs.csv"))
-        cols[name]["crash"] = _crashes(d, spec.runs)
+        cols[name]["crash"] = _crashes(d, spec.runs, controller)
     return cols
 
 
-def _crashes(d: str, runs: int) -> np.ndarray:
-    m = results.load_chunks(d, "anftsmc")
+def _crashes(d: str, runs: int, controller: str) -> np.ndarray:
+    m = results.load_chunks(d, controller)
     order = np.argsort(m["run"], kind="stable")
     return np.asarray(m["crash"], bool)[order][:runs]
 

@@ -75,6 +75,8 @@ def summarise(p, st, baselines: dict, pair: dict, held_cost: np.ndarray, wall_s:
         "config": tc.raw,
         "fingerprint": tc.fingerprint(),
         "wall_s": wall_s,
+        "controller": tc.space.controller,
+        "group": tc.space.group,
         "free": list(tc.free),
         "dtype": tc.cfg.dtype,
         "train": {
@@ -85,6 +87,7 @@ def summarise(p, st, baselines: dict, pair: dict, held_cost: np.ndarray, wall_s:
             "sign": p.stages[-1][1].sign,
             "pow_eps": p.stages[-1][1].pow_eps,
             "eps_start": tc.train["eps_start"],
+            "has_eps": "eps" in tc.space.fields,
             "anneal_steps": anneal_steps(tc.train["anneal_frac"], tc.optimizer["steps"]),
             "remat": p.stages[-1][1].remat,
             "steps": st.step,
@@ -186,6 +189,8 @@ def _tuned_by(h: dict) -> str:
 def _eps(t: dict) -> str:
     """How the sign's eps moved in training."""
     e, n = t["eps_start"], t["anneal_steps"]
+    if not t.get("has_eps", True):
+        return "no boundary layer eps to anneal (the controller's gains have none)"
     if e == 1.0 or n == 0:
         return "eps the deployed one throughout"
     return f"eps annealed from {e:g}x the deployed one over {n} steps"
@@ -196,7 +201,7 @@ def markdown(r: dict) -> str:
     pr = h["paired"]
     held = "this iterate" if h["tuned_by"] == "gradient" else f"{h['tuned_by']}'s result"
     lines = ["# Gain tuning report", "",
-             (f"Free gains: {', '.join(r['free'])}; {t['starts']} start(s) x {t['n']} training runs, stages (first "
+             (f"Controller {r['controller']}; free gains ({r['group']}): {', '.join(r['free'])}; {t['starts']} start(s) x {t['n']} training runs, stages (first "
              f"step, horizon s) {t['stages']}, mission {t['mission_horizon_s']} s; trained with sign `{t['sign']}` "
              f"({_eps(t)}), pow_eps {t['pow_eps']}, remat `{t['remat']}`, {r['dtype']}; {t['steps']} steps, "
              f"steps with a skipped start {len(t['skipped_steps'])}, runs dropped for a non-finite gradient "

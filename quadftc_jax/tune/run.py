@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from quadftc_jax import registry
 from quadftc_jax.campaign import results
 from quadftc_jax.formats.config import ConfigError
 from quadftc_jax.formats.tables import read_toml
@@ -28,18 +29,21 @@ from quadftc_jax.tune.engine import loss_and_grad
 from quadftc_jax.tune.gradient_free import cmaes, missing, tpe
 from quadftc_jax.tune.loop import init_state, load_checkpoint, make_optimizer, save_checkpoint, train
 from quadftc_jax.tune.problem import Problem, batch_of, build, cast_batch
-from quadftc_jax.tune.reparam import GAIN_FIELDS, z_from_gains
+from quadftc_jax.tune.reparam import Space, z_from_gains
 from quadftc_jax.tune.report import screen_line, summarise, write_report
 from quadftc_jax.tune.tconfig import TuneConfig, anneal_steps, load
 from quadftc_jax.verdicts.metrics import json_ready
 
 
-def write_gains(path: str, nftsm, note: str) -> None:
-    """A gains file in the form ``config.load_gains`` reads: one [nftsm] table of the tunable gains and eps."""
-    lines = [f"# {note}", "# (6,) arrays: x, y, z, phi, theta, psi; c: (3,) phi, theta, psi", "[nftsm]"]
-    for n in GAIN_FIELDS:
-        vals = ", ".join(repr(float(v)) for v in np.asarray(getattr(nftsm, n), dtype=np.float64).ravel())
-        lines.append(f"{n} = [{vals}]")
+def write_gains(path: str, gains, note: str, space: Space) -> None:
+    """A gains file in the form ``config.load_gains`` reads: one [<group>] table of the tuned group's fields
+    (the nftsm group: the tunable gains and eps)."""
+    head = ["# (6,) arrays: x, y, z, phi, theta, psi; c: (3,) phi, theta, psi"] if space.coupled else []
+    lines = [f"# {note}", *head, f"[{space.group}]"]
+    for n in space.fields:
+        x = np.asarray(getattr(gains, n), dtype=np.float64)
+        vals = ", ".join(repr(float(v)) for v in x.ravel())
+        lines.append(f"{n} = [{vals}]" if x.ndim else f"{n} = {float(x)!r}")
     with open(path, "w") as f:
         f.write("\n".join(lines) + "\n")
 
@@ -50,13 +54,13 @@ def measure(p: Problem) -> dict:
     forward pass of the K x B runs at the same horizon (the fastest of 3 each), and read the gradient's XLA
     memory analysis. Measured in the run, on its machine: the budget's exchange rate."""
     cfg = p.stages[-1][1]
-    args = (p.u0, jnp.asarray(1.0, p.dtype), p.data, p.train, cfg, p.spec, p.reqs)
+    args = (p.u0, jnp.asarray(1.0, p.dtype), p.data, p.train, cfg, p.spec, p.reqs, p.tc.space)
     t0 = time.perf_counter()
     compiled = loss_and_grad.lower(*args).compile()
     t_compile = time.perf_counter() - t0
     mem = compiled.memory_analysis()
     t_grad = best_of(lambda: loss_and_grad(*args).loss, 3)
-    g0 = [p.tc.params.nftsm] * p.K
+    g0 = [p.tc.base] * p.K
     p.run(g0, p.train, p.cfg_train_final)  # compile
     t_fwd = best_of(lambda: p.run(g0, p.train, p.cfg_train_final).costs, 3)
     peak_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # Linux: KiB
@@ -92,10 +96,15 @@ def _checkpoint_points(p: Problem, st):
                            "u": {n: np.asarray(v)[k].tolist() for n, v in st.u.items()}}
 
 
-def tune(config_path: str, out: str, resume: bool = False, starts: int | None = None, stream=None) -> dict:
+def tune(config_path: str, out: str, resume: bool = False, starts: int | None = None, stream=None,
+         controller: str | None = None) -> dict:
     """Run the whole pipeline; returns the report dict (also written to out/report.json). A baseline whose
     optional package is missing (TPE without Optuna) is skipped, with one warning line on stderr first."""
-    tc = load(config_path, starts)
+    tc = load(config_path, starts, controller)
+    if tc.dropped:
+        print(f"quadftc: warning: --controller {controller}: the config's {', '.join(tc.dropped)} (another "
+              f"controller's gains) dropped; {tc.space.controller}'s declared search box is tuned", file=sys.stderr,
+              flush=True)
     skipped = missing(tc.gradient_free["methods"])
     if skipped:
         kept = [m for m in tc.gradient_free["methods"] if m not in skipped]
@@ -169,12 +178,13 @@ def _tune(tc: TuneConfig, config_path: str, out: str, resume: bool, stream, skip
         how = (f"the gradient's best iterate by validation (step {best['step']} of {steps}, start {best['start']} "
                f"of {p.K})")
     else:
-        tuned = replace(tc.params.nftsm, **{n: np.asarray(v) for n, v in base[by]["gains"].items()})
+        tuned = replace(tc.base, **{n: np.asarray(v) for n, v in base[by]["gains"].items()})
         how = (f"{by}'s result, the lowest validation cost of the gradient's best iterate and the baselines "
                "(heldout.gains = \"best\")")
     with clock.phase("writing"):
-        _write_tuned(out, tuned, f"ANFTSMC gains tuned by `quadftc tune {config_path}`: {how}")
-        write_gains(os.path.join(out, "initial_gains.toml"), tc.params.nftsm, "the initial gains of the tune config")
+        label = registry.controller(tc.space.controller).label.split(" (")[0]
+        _write_tuned(out, tuned, f"{label} gains tuned by `quadftc tune {config_path}`: {how}", tc.space)
+        write_gains(os.path.join(out, "initial_gains.toml"), tc.base, "the initial gains of the tune config", tc.space)
     _say(stream, f"held-out proof campaign: {tc.heldout_spec.runs} runs x {tc.cfg.horizon:g} s, initial and tuned "
                  f"gains ({how})")
     with clock.phase("flying"):  # the held-out campaigns keep their own phases
@@ -188,12 +198,12 @@ def _tune(tc: TuneConfig, config_path: str, out: str, resume: bool, stream, skip
     return report
 
 
-def _write_tuned(out: str, tuned, note: str) -> None:
+def _write_tuned(out: str, tuned, note: str, space: Space) -> None:
     """out/gains.toml, unless out/heldout/tuned holds the proof of other gains (a folder tuned before with
     another pick, e.g. another heldout.gains): then a ConfigError, with gains.toml left as it was."""
     path = os.path.join(out, "gains.toml")
     tmp = path + ".new"
-    write_gains(tmp, tuned, note)
+    write_gains(tmp, tuned, note, space)
     manifest = os.path.join(out, "heldout", "tuned", "manifest.json")
     try:
         with open(manifest) as f:
@@ -220,15 +230,15 @@ def pick(rule: str, gradient_validation: float, baselines: dict) -> str:
 
 
 def prove(p: Problem, tuned, out: str, resume: bool, progress: bool) -> tuple[dict, np.ndarray]:
-    """The held-out proof of ``tuned`` (NFTSMGains) against the initial gains, whose gains files are
+    """The held-out proof of ``tuned`` (the tuned group's gains) against the initial gains, whose gains files are
     out/gains.toml and out/initial_gains.toml: (``proof.paired`` of the two campaigns flown into out/heldout,
     the (2, runs) held-out run costs with the deployed sign)."""
     tc = p.tc
     cols = proof.fly(tc.heldout_spec, os.path.join(out, "heldout"),
                      {"initial": os.path.join(out, "initial_gains.toml"), "tuned": os.path.join(out, "gains.toml")},
-                     int(tc.heldout["chunk"]), resume, progress)
+                     int(tc.heldout["chunk"]), resume, progress, tc.space.controller)
     held = cast_batch(batch_of(tc.heldout_spec, tc.params)[0], p.dtype)
-    return proof.paired(cols["initial"], cols["tuned"]), p.run([tc.params.nftsm, tuned], held, p.cfg_full).costs
+    return proof.paired(cols["initial"], cols["tuned"]), p.run([tc.base, tuned], held, p.cfg_full).costs
 
 
 def _baselines(p: Problem, tc: TuneConfig, budget_runs: float, out: str, stream) -> dict:
@@ -246,7 +256,7 @@ def _baselines(p: Problem, tc: TuneConfig, budget_runs: float, out: str, stream)
             pass
     n_evals = int(budget_runs // p.n_runs)
     with jax.enable_x64(True):
-        z0 = z_from_gains(tc.params.nftsm, tc.free, p.bounds)
+        z0 = z_from_gains(tc.space, tc.base, p.bounds)
 
     def many(zs):
         gains = [p.gains_z(z) for z in zs]
@@ -265,7 +275,7 @@ def _baselines(p: Problem, tc: TuneConfig, budget_runs: float, out: str, stream)
         g = p.gains_z(z)
         val = p.run([g], p.val, p.cfg_full)
         hist = [(k, c, b if np.isfinite(b) else None) for k, c, b in hist]
-        methods[m] = {"gains": {n: np.asarray(getattr(g, n)).tolist() for n in GAIN_FIELDS}, "history": hist,
+        methods[m] = {"gains": {n: np.asarray(getattr(g, n)).tolist() for n in tc.space.fields}, "history": hist,
                       "n_evals": len(hist), "runs": len(hist) * p.n_runs, "wall_s": time.perf_counter() - t0,
                       "final_train_cost": hist[-1][2], "validation": json_ready(p.agg(val.costs)[0]),
                       "validation_success": float(np.mean(val.margin_min > 0))}

@@ -13,17 +13,23 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import os
 
+import jax
+import numpy as np
+
+from quadftc_jax import registry
 from quadftc_jax.campaign import spec as cspec
 from quadftc_jax.formats.config import ConfigError, with_gains
 from quadftc_jax.formats.limits import number
 from quadftc_jax.formats.schema.common import read
 from quadftc_jax.formats.schema.tune import DEFAULT_WEIGHTS, METHODS, PROOF_GAINS, TuneFile, anneal_steps
 from quadftc_jax.formats.tables import read_toml
-from quadftc_jax.model.params import Params, validate_config
+from quadftc_jax.model.params import Params, group, validate_config, with_defaults
+from quadftc_jax.model.params import with_gains as with_group
 from quadftc_jax.tune.loop import make_optimizer
 from quadftc_jax.tune.objective import TERMS, ObjectiveSpec
-from quadftc_jax.tune.reparam import TUNABLE, check_bounds
+from quadftc_jax.tune.reparam import Space, gains_from_z, space_of
 
 __all__ = ["DEFAULT_WEIGHTS", "METHODS", "PROOF_GAINS", "TuneConfig", "anneal_steps", "from_dict", "load"]
 
@@ -34,21 +40,28 @@ class TuneConfig:
     train_spec: object  # campaign.spec.CampaignSpec of the training set (runs = train.n)
     val_spec: object  # the validation set (runs = validation.n, seed = validation.seed)
     heldout_spec: object  # the held-out proof campaign (runs = heldout.runs)
-    params: Params  # Params.paper() with [gains.initial]: the initial gains
-    initial: dict  # the [gains.initial] table ({field: value}), as a gains file's [nftsm] table
+    params: Params  # the campaign's Params (the vehicle's) with [gains.initial]: the initial gains
+    initial: dict  # the [gains.initial] table ({field: value}), as a gains file's [<group>] table
     train: dict
     heldout: dict
     weights: tuple
     spec: ObjectiveSpec
     optimizer: dict
     free: tuple
-    bounds: dict
+    bounds: dict  # {free gain: (low, high)} as given or declared (``space_of`` checks and broadcasts them)
     gradient_free: dict
+    space: Space  # the tuned controller, its gains group and fields
+    dropped: tuple = ()  # the file's [gains] keys of another controller that --controller dropped
 
     @property
     def cfg(self):
-        """The mission's SimConfig (deployed sign, full horizon)."""
-        return self.train_spec.sim
+        """The mission's SimConfig (deployed sign, full horizon), flying the tuned controller."""
+        return dataclasses.replace(self.train_spec.sim, controller=self.space.controller)
+
+    @property
+    def base(self):
+        """The initial gains (the tuned controller's gains group, host numpy, one run)."""
+        return group(self.params, self.space.group)
 
     def fingerprint(self) -> str:
         """Hash of everything that determines the training iterates and their validation (the resume guard)."""
@@ -56,12 +69,17 @@ class TuneConfig:
         return hashlib.sha256(json.dumps(keep, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def _campaign(d: dict, seed: int, runs: int, vary: dict, where: str):
-    """The campaign spec of one set: the config's distribution under ``seed`` with ``runs`` runs."""
-    table = {"campaign": {**d.get("campaign", {}), "seed": seed, "runs": runs, "controllers": ["anftsmc"]},
-             "sim": d.get("sim", {}), "vary": vary, **{k: d[k] for k in ("requirements", "ppf", "wind") if k in d}}
+PASSED = ("requirements", "ppf", "wind", "vehicle", "reference")  # the campaign tables a tune file passes on
+
+
+def _campaign(d: dict, seed: int, runs: int, vary: dict, where: str, root: str | None):
+    """The campaign spec of one set: the config's distribution under ``seed`` with ``runs`` runs, flown by the
+    tuned controller (``gains.controller``, a spec's path relative to ``root``)."""
+    ctrl = (d.get("gains") or {}).get("controller", "anftsmc")
+    table = {"campaign": {**d.get("campaign", {}), "seed": seed, "runs": runs, "controllers": [ctrl]},
+             "sim": d.get("sim", {}), "vary": vary, **{k: d[k] for k in PASSED if k in d}}
     try:
-        return cspec.from_dict(table)
+        return cspec.from_dict(table, root=root)
     except ConfigError as e:
         raise ConfigError(str(e) if where == "vary" else f"heldout: {e}") from e
 
@@ -84,36 +102,91 @@ def _horizon(train, objective, sim) -> float:
     return h
 
 
-def from_dict(d: dict, starts: int | None = None) -> TuneConfig:
+def _space(f, d: dict, spec, root: str | None) -> tuple[Params, tuple, dict, Space]:
+    """(initial Params, free gains, their bounds, Space) of the tuned controller: its declaration's tunable
+    fields and default box (``Controller.tunable``) under [gains.free], [gains.bounds] and [gains.initial]."""
+    decl = registry.controller(registry.relative_to(f.gains.controller, root or ""))
+    where = f"gains.controller = {f.gains.controller!r}"
+    initial = d.get("gains", {}).get("initial", {})
+    fields = [x.name for x in dataclasses.fields(group(with_defaults(spec.params(), [decl.name]), decl.gains))]
+    unknown = sorted(set(initial) - set(fields))
+    if unknown:
+        raise ConfigError(f"unknown key(s) {', '.join(f'gains.initial.{k}' for k in unknown)}; allowed: {fields} "
+                          f"({decl.name}'s gains)")
+    params = with_gains(with_defaults(spec.params(), [decl.name]), {decl.gains: initial} if initial else {},
+                        "gains.initial")
+    declared = decl.tunable(params) if callable(decl.tunable) else dict(decl.tunable)
+    if not declared:
+        raise ConfigError(f"{where}: it declares no tunable gains (Controller.tunable); nothing to tune")
+    given = f.gains.free if f.gains.free is not None else list(declared)
+    unknown = [n for n in given if n not in declared]
+    if unknown:
+        raise ConfigError(f"gains.free: {unknown} not tunable gains of {decl.name!r}; tunable: {list(declared)}")
+    free = tuple(n for n in declared if n in given)
+    extra = sorted(set(f.gains.bounds) - set(free))
+    if extra:
+        raise ConfigError(f"gains.bounds: only free gains can have bounds; got {extra} (free: {list(free)})")
+    bounds = {n: f.gains.bounds.get(n, declared[n]) for n in free}
+    try:
+        space, box = space_of(decl, group(params, decl.gains), free, bounds)
+    except ValueError as e:
+        raise ConfigError(f"gains: {e}") from e
+    for side, z in (("low", 0.0), ("high", 1.0)):  # every gain at one end of its box: still valid gains?
+        with jax.enable_x64(True):
+            corner = gains_from_z(space, {n: np.full(np.shape(box[n][0]), z) for n in free}, group(params, decl.gains),
+                                  box)
+        try:
+            decl.validate(with_group(params, decl.gains, jax.tree_util.tree_map(np.asarray, corner)))
+        except ValueError as e:
+            raise ConfigError(f"gains.bounds: the search box's {side} ends give gains {decl.name!r} refuses: {e}") \
+                from None
+    return params, free, bounds, space
+
+
+def from_dict(d: dict, starts: int | None = None, controller: str | None = None,
+              root: str | None = None) -> TuneConfig:
     """Check a parsed tune config (``formats.schema.tune.TuneFile``); ``starts`` overrides ``train.starts``
-    (``--starts K``)."""
+    (``--starts K``), ``controller`` the tuned controller (``--controller``: a name, or a spec whose path is
+    relative to the working directory); ``root``: the folder the file's paths are relative to (its own)."""
     if starts is not None:
         number(starts, "--starts", 1, 1024, integer=True)
         if isinstance(d, dict) and isinstance(d.get("train", {}), dict):
             d = {**d, "train": {**(d.get("train") or {}), "starts": starts}}
-    f = read(TuneFile, d, names={"heldout.vary.": "heldout: vary."})
+    dropped = ()
+    if controller is not None and isinstance(d, dict) and isinstance(d.get("gains", {}), dict):
+        g = d.get("gains") or {}
+        try:
+            same = registry.controller(registry.absolute(controller)).name == registry.controller(
+                registry.relative_to(g.get("controller", "anftsmc"), root or "")).name
+        except registry.PluginError as e:
+            raise ConfigError(f"--controller: {e}") from None
+        dropped = () if same else tuple(f"gains.{k}" for k in ("free", "bounds", "initial") if k in g)
+        d = {**d, "gains": {**{k: v for k, v in g.items() if f"gains.{k}" not in dropped},
+                            "controller": registry.absolute(controller)}}
+    f = read(TuneFile, d, names={"heldout.vary.": "heldout: vary.", "gains.controller": "--controller"}
+             if controller is not None else {"heldout.vary.": "heldout: vary."})
+    try:  # the tuned controller loads before its campaigns are read
+        registry.controller(registry.relative_to(f.gains.controller, root or ""))
+    except registry.PluginError as e:
+        raise ConfigError(f"{'--controller' if controller is not None else 'gains.controller'}: {e}") from None
     vary, held = d.get("vary", {}), d.get("heldout", {}).get("vary", {})
-    train_spec = _campaign(d, f.campaign.seed, f.train.n, vary, "vary")
-    val_spec = _campaign(d, f.validation.seed, f.validation.n, vary, "vary")
-    heldout_spec = _campaign(d, f.heldout.seed, f.heldout.runs, held or vary, "heldout.vary")
+    train_spec = _campaign(d, f.campaign.seed, f.train.n, vary, "vary", root)
+    val_spec = _campaign(d, f.validation.seed, f.validation.n, vary, "vary", root)
+    heldout_spec = _campaign(d, f.heldout.seed, f.heldout.runs, held or vary, "heldout.vary", root)
     h = _horizon(f.train, f.objective, train_spec.sim)
     o, opt = f.objective, f.optimizer.model_dump()
     make_optimizer(opt["name"], opt["learning_rate"], opt["schedule"], opt["steps"], opt["clip_norm"])
-    initial, bounds = d.get("gains", {}).get("initial", {}), d.get("gains", {}).get("bounds", {})
-    params = with_gains(Params.paper(), {"nftsm": initial}, "gains.initial")
-    free = tuple(n for n in TUNABLE if n in f.gains.free)
-    try:
-        check_bounds(free, bounds, params.nftsm)
-    except ValueError as e:
-        raise ConfigError(f"gains: {e}") from e
+    initial = d.get("gains", {}).get("initial", {})
+    params, free, bounds, space = _space(f, d, train_spec, root)
     return TuneConfig(raw=d, train_spec=train_spec, val_spec=val_spec, heldout_spec=heldout_spec, params=params,
                       initial=initial, train={**f.train.model_dump(), "horizon": h},
                       heldout={**f.heldout.model_dump(), "vary": held},
                       weights=tuple(float(getattr(o.weights, k)) for k in TERMS),
                       spec=ObjectiveSpec(float(o.time_power), float(o.ppf_start), o.aggregate, float(o.cvar_frac),
                                          float(o.margin_goal), float(o.margin_temp), float(o.track_from)),
-                      optimizer=opt, free=free, bounds=bounds, gradient_free=f.gradient_free.model_dump())
+                      optimizer=opt, free=free, bounds=bounds, gradient_free=f.gradient_free.model_dump(),
+                      space=space, dropped=dropped)
 
 
-def load(path: str, starts: int | None = None) -> TuneConfig:
-    return from_dict(read_toml(path), starts)
+def load(path: str, starts: int | None = None, controller: str | None = None) -> TuneConfig:
+    return from_dict(read_toml(path), starts, controller, os.path.dirname(os.path.abspath(path)))

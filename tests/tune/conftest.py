@@ -6,6 +6,8 @@ the held-out campaign scans the RK4 stages too (its chunk program compiles in ha
 scenario distribution is a campaign [vary] table (one fault with its onset inside the 0.2 s mission).
 """
 
+import os
+
 import jax
 import pytest
 
@@ -43,3 +45,13 @@ def _x64():
 def tiny_problem():
     with jax.enable_x64(True):
         return build(tconfig.from_dict(TINY))
+
+
+PID = os.path.join(os.path.dirname(__file__), "..", "..", "examples", "pid_controller.py") + ":PID"
+TINY_PID = {**TINY, "gains": {"controller": PID}}  # the example plug-in in its declared search box
+
+
+@pytest.fixture(scope="session")
+def tiny_pid_problem():
+    with jax.enable_x64(True):
+        return build(tconfig.from_dict(TINY_PID))

@@ -3,25 +3,32 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from quadftc_jax.tune.engine import loss_and_grad
 from quadftc_jax.tune.objective import aggregate
 from quadftc_jax.tune.reparam import to_gains
 
 
-def test_gradient_matches_central_differences_for_every_gain(tiny_problem):
-    """Start 0 of the fixture's K = 2 starts (the program the training tests and the CLI run compile); the
-    perturbed losses are flown as one batch of gain sets (one forward call, not one per perturbation)."""
-    p = tiny_problem
+@pytest.mark.parametrize("problem", ["tiny_problem", "tiny_pid_problem"])
+def test_gradient_matches_central_differences_for_every_gain(problem, request):
+    """Start 0 of the fixture's K = 2 starts (the program the training tests and the CLI runs compile): the
+    ANFTSMC's coupled space, and the example PID plug-in in its declared log-uniform box."""
+    check_against_differences(request.getfixturevalue(problem))
+
+
+def check_against_differences(p):
+    """d loss / d u of start 0 against central differences of the deployed-sign-free loss, every gain and
+    channel; the perturbed losses are flown as one batch of gain sets (one forward call, not one each)."""
     cfg = p.cfg_at(0)
     with jax.enable_x64(True):
         one = jnp.asarray(1.0, jnp.float64)
-        out = loss_and_grad(p.u0, one, p.data, p.train, cfg, p.spec, p.reqs)
+        out = loss_and_grad(p.u0, one, p.data, p.train, cfg, p.spec, p.reqs, p.tc.space)
         assert bool(np.all(np.asarray(out.ok))), "a run had a non-finite gradient"
         u0 = {k: v[0] for k, v in p.u0.items()}  # start 0
         h = 1e-5
         points = [(name, i, sgn) for name in out.grad for i in range(u0[name].size) for sgn in (1.0, -1.0)]
-        gains = [to_gains({**u0, name: u0[name].at[i].add(sgn * h)}, p.data.nftsm, p.data.bounds)
+        gains = [to_gains(p.tc.space, {**u0, name: u0[name].at[i].add(sgn * h)}, p.data.base, p.data.bounds)
                  for name, i, sgn in points]
         costs = p.run(gains, p.train, cfg).costs  # (points, B)
         losses = {pt: float(aggregate(jnp.asarray(c), p.spec)) for pt, c in zip(points, costs, strict=True)}

@@ -33,7 +33,7 @@ def test_the_starts_are_the_best_screened_sets_by_validation_and_their_runs_are_
     assert [s["validation"] for s in sc["starts"]] == sorted(s["validation"] for s in sc["starts"])
     # each start is the box point of the set it names (set i >= 1: the i-th draw of the screen's generator)
     rng = np.random.default_rng(np.random.SeedSequence([int(p.tc.train_spec.seed), 5]))
-    z0 = z_from_gains(p.tc.params.nftsm, p.tc.free, p.bounds)
+    z0 = z_from_gains(p.tc.space, p.tc.base, p.bounds)
     zs = [z0] + [_grouped(rng, z0) for _ in range(5)]
     for k, s in enumerate(sc["starts"]):
         for n in p.tc.free:

@@ -14,15 +14,15 @@ import numpy as np
 from pydantic import AfterValidator, Field, create_model, model_validator
 
 from quadftc_jax.formats.limits import MAX_HORIZON, MAX_RUNS, MAX_TUNE_RUNS, SEED_MAX
-from quadftc_jax.formats.schema.campaign import CampaignSim, PPFTable, ScenarioVary
+from quadftc_jax.formats.schema.campaign import CampaignSim, PPFTable, ScenarioVary, VaryVehicle
 from quadftc_jax.formats.schema.common import Real, Table
-from quadftc_jax.formats.schema.gains import NFTSMGains
+from quadftc_jax.formats.schema.reference import ReferenceTable
 from quadftc_jax.formats.schema.requirements import RequirementsTable
+from quadftc_jax.formats.schema.vehicle import VehicleTable
 from quadftc_jax.formats.schema.wind import WindTable
 from quadftc_jax.model.params import RK4S, SIGNS
 from quadftc_jax.model.scenarios import SCENARIOS
 from quadftc_jax.tune.objective import AGGREGATES, TERMS
-from quadftc_jax.tune.reparam import GAIN_FIELDS, TUNABLE
 
 METHODS = ("cmaes", "tpe")
 PROOF_GAINS = ("gradient", "best")  # heldout.gains: which gain set gains.toml holds and the proof flies
@@ -67,13 +67,19 @@ class ValidationTable(Table):
     seed: int = Field(1, ge=0, le=SEED_MAX, description="seed of the validation set")
 
 
+class TuneVary(ScenarioVary):
+    """The tune file's scenario distribution: a campaign's [vary] without gains and control rate."""
+
+    vehicle: VaryVehicle | None = None
+
+
 class HeldoutTable(Table):
     """The held-out proof campaign."""
 
     runs: int = Field(512, ge=1, le=MAX_RUNS, description="held-out runs")
     seed: int = Field(2, ge=0, le=SEED_MAX, description="seed of the held-out set")
     chunk: int = Field(0, ge=0, le=MAX_RUNS, description="campaign chunk (0: the campaign's default)")
-    vary: ScenarioVary | None = Field(None, description="the held-out set's own [vary] (default: [vary])")
+    vary: TuneVary | None = Field(None, description="the held-out set's own [vary] (default: [vary])")
     gains: Literal[PROOF_GAINS] = Field("gradient", description="gains.toml holds the gradient's best iterate, or "
                                                                 "the lowest validation cost of it and the baselines")
 
@@ -130,22 +136,23 @@ def _bounds(v):
     return v
 
 
-Initial = create_model("Initial", __base__=Table, __doc__="The initial gains (a gains file's [nftsm] fields).",
-                       **{k: (NFTSMGains.model_fields[k].annotation, NFTSMGains.model_fields[k]) for k in GAIN_FIELDS})
-
-
 class TuneGains(Table):
-    """The tuned ANFTSMC gains."""
+    """The tuned controller and its gains."""
 
-    free: Annotated[list[Literal[TUNABLE]], AfterValidator(_distinct)] = Field(
-        list(TUNABLE), min_length=1, description="the gains tuned (the others stay at their initial values)")
+    controller: str = Field("anftsmc", min_length=1, description="the tuned controller (quadftc controllers): a name "
+                                                                 "or a spec 'mypkg.pid:PID' / 'path.py:PID' "
+                                                                 "(--controller)")
+    free: Annotated[list[str], AfterValidator(_distinct)] | None = Field(
+        None, min_length=1, description="the gains tuned (the others stay at their initial values; default: every "
+                                        "field the controller declares tunable)")
     bounds: dict[str, Annotated[Any, AfterValidator(_bounds)]] = Field(
-        {}, description="{gain = [low, high]} of free gains (default: reparam.DEFAULT_BOUNDS)")
-    initial: Initial = Field(Initial(), description="the initial gains (default: the paper's)")
+        {}, description="{gain = [low, high]} of free gains (default: the controller's declared box)")
+    initial: dict[str, Any] = Field({}, description="the initial gains, as a gains file's table of the controller's "
+                                                    "group (default: the controller's for the vehicle)")
 
     @model_validator(mode="after")
     def _bounds_of_free(self):
-        extra = sorted(set(self.bounds) - set(self.free))
+        extra = sorted(set(self.bounds) - set(self.free)) if self.free is not None else []
         if extra:
             raise ValueError(f".bounds: only free gains can have bounds; got {extra}")
         return self
@@ -186,10 +193,12 @@ class TuneFile(Table):
 
     campaign: TuneCampaign = TuneCampaign()
     sim: CampaignSim = CampaignSim()
-    vary: ScenarioVary = Field(ScenarioVary(), description="the scenario distribution (a campaign's [vary]; the "
+    vary: TuneVary = Field(TuneVary(), description="the scenario distribution (a campaign's [vary]; the "
                                                            "tuned gains and one control rate are the tuner's)")
     ppf: PPFTable = PPFTable()
     wind: WindTable | None = Field(None, description="steady wind, turbulence and gust of every run (default: calm)")
+    vehicle: VehicleTable | None = Field(None, description="the airframe (default: the paper's)")
+    reference: ReferenceTable | None = Field(None, description="the trajectory flown (default: the scenario's helix)")
     requirements: RequirementsTable = RequirementsTable()
     gains: TuneGains = TuneGains()
     train: TrainTable = TrainTable()
