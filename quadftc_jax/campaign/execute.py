@@ -20,11 +20,13 @@ import math
 from collections.abc import Iterator
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from quadftc_jax.campaign.ray_cluster import connect
 from quadftc_jax.campaign.sampling import VEHICLE_GROUP, build, run_keys, sample
 from quadftc_jax.campaign.spec import CampaignSpec, from_dict
+from quadftc_jax.formats.limits import VECTOR
 from quadftc_jax.loop.parallel import on_devices
 from quadftc_jax.loop.sim import has_estimate, rollout_batch
 from quadftc_jax.model.params import Params
@@ -34,7 +36,6 @@ from quadftc_jax.verdicts.requirements import Requirements, margins
 
 MARGINS = "margins"  # chunk-file key of the (B, n) requirement margins
 RATE = "control_rate"  # the vary quantity flown as SimConfig.control_rate (one compiled program per value)
-VECTOR = 16  # runs: a compiled batch is a whole number of 16-run vectors (see ``flown_batch``)
 
 
 def flown_batch(n: int) -> int:
@@ -91,6 +92,31 @@ def _chunk_fn(cfg, varied: frozenset, reqs: Requirements):
         return jax.vmap(one, in_axes=(0, 0, axes.ppf, axes.actuators))(recs, s, p.ppf, p.actuators)
 
     return jax.jit(chunk)
+
+
+@functools.cache
+def logged_fn(cfg, varied: frozenset):
+    """The jitted full-log ``rollout_batch`` of ``inputs``' layout (one per config and varied groups, so a rate,
+    controller or campaign flown again in this process reuses its compiled program)."""
+    axes = param_axes(varied)
+    return jax.jit(lambda p, s, key: rollout_batch(p, s, key, cfg, in_axes=(axes, 0))[0])
+
+
+def fly_lane(scen, params: Params, cfg, key, varied: frozenset, reqs: Requirements, lanes: int = VECTOR,
+             record: bool = True) -> tuple:
+    """One run (host numpy scenario and params of one run, a PRNG key) flown as lane 0 of ``lanes`` copies in a
+    campaign's layout (the groups in ``varied`` per run, the others shared) by the campaign's own programs:
+    (Record of the run or None, its Metrics, its requirement margins (n,) in ``reqs.names`` order), bit for bit
+    those of the same run in a campaign or a falsify search (``lanes``: a multiple of VECTOR)."""
+    rep = lambda t: jax.tree_util.tree_map(lambda a: np.broadcast_to(np.asarray(a), (lanes, *np.shape(a))), t)
+    p = replace(params, **{g: rep(getattr(params, g)) for g in varied})
+    s = rep(scen)
+    with jax.enable_x64(cfg.dtype == "float64"):
+        args = (cast_floats(p, cfg.jnp_dtype), cast_floats(s, cfg.jnp_dtype), jnp.broadcast_to(key, (lanes,)))
+        m, marg = _chunk_fn(cfg, varied, reqs)(*args)
+        first = lambda t: jax.tree_util.tree_map(lambda a: None if a is None else np.asarray(a)[0], t)
+        rec = first(logged_fn(cfg, varied)(*args)) if record else None
+        return rec, first(m), np.asarray(marg)[0]
 
 
 def chunk_indices(runs: int, chunk: int, k: int) -> np.ndarray:

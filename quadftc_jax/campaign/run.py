@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import functools
 import hashlib
 import json
 import os
@@ -23,7 +22,7 @@ from quadftc_jax.formats.config import ConfigError, with_gains
 from quadftc_jax.formats.limits import LOG_LIMIT, number
 from quadftc_jax.formats.tables import read_toml
 from quadftc_jax.loop.check import check_flight
-from quadftc_jax.loop.sim import record_sizes, rollout_batch
+from quadftc_jax.loop.sim import record_sizes
 from quadftc_jax.model.params import Params
 from quadftc_jax.pytree import cast_floats
 from quadftc_jax.tools import clock
@@ -157,20 +156,12 @@ def save_trajectories(out: str, spec: CampaignSpec, params: Params, cols: dict, 
             _save_runs(d, spec, params, cfg, idx[sel], worst)
 
 
-@functools.cache
-def _logged_fn(cfg, varied: frozenset):
-    """The jitted full-log ``rollout_batch`` of ``execute.inputs``' layout (one per config and varied groups, so a
-    rate, controller or campaign flown again in this process reuses its compiled program)."""
-    axes = execute.param_axes(varied)
-    return jax.jit(lambda p, s, key: rollout_batch(p, s, key, cfg, in_axes=(axes, 0))[0])
-
-
 def _save_runs(d: str, spec: CampaignSpec, params: Params, cfg, idx: np.ndarray, worst: np.ndarray) -> None:
     """Fly runs ``idx`` under ``cfg`` with their full log and save each as d/<controller>_run<i>.npz."""
     pad = np.concatenate([idx, np.full(execute.flown_batch(len(idx)) - len(idx), idx[-1])])  # as chunks fly
     scen, p, varied = execute.inputs(spec, params, pad)  # the campaign's layout: the same numbers as its chunks
     with jax.enable_x64(cfg.dtype == "float64"):
-        recs = _logged_fn(cfg, varied)(cast_floats(p, cfg.jnp_dtype), cast_floats(scen, cfg.jnp_dtype),
+        recs = execute.logged_fn(cfg, varied)(cast_floats(p, cfg.jnp_dtype), cast_floats(scen, cfg.jnp_dtype),
                                        run_keys(spec, pad))
     for j, i in enumerate(idx):
         fields = {f: np.asarray(getattr(recs, f))[j] for f in recs._fields if getattr(recs, f) is not None}

@@ -119,17 +119,30 @@ def markdown(rep: dict) -> str:
                            f"forward (ratio {t['ratio']:.2f}): charged {t['charged']:.2f} runs per run ({g['steps']} "
                            f"steps, {g['restarts']} restarts).")]
         w = cr["worst"]
+        h = cr.get("headline")
+        if h is not None:
+            lines += ["", (f"**Worst failure that holds in both precisions** (by {h['method']}): margin "
+                           f"{h['objective']:.4g}, float64 {h['float64']:.4g}; "
+                           f"`{h.get('counterexample') or h.get('config')}`"), "", "| quantity | value |", "|---|---|"]
+            lines += [f"| {k} | {v if isinstance(v, str) else f'{v:.6g}'} |" for k, v in h["point"].items()]
         verdict = "a violation" if w["objective"] <= 0 else "no violation found"
-        again = f" re-simulated: {w['reproduced']:.4g}" if "reproduced" in w else ""
-        if w.get("fragile"):
-            again += (" (**fragile**: `quadftc simulate`'s single-run program gives another margin than the batched "
-                      "program that scored it, so float32 rounding decides this run's outcome)")
-        lines += ["", f"Worst run ({verdict}, by {w['method']}): margin {w['objective']:.4g}; `{w['counterexample']}`"
-                  + again, "", "| quantity | value |", "|---|---|"]
-        lines += [f"| {k} | {v if isinstance(v, str) else f'{v:.6g}'} |" for k, v in w["point"].items()]
+        again = ""
+        if "reproduced" in w:
+            again = (f"; `quadftc simulate` of it: {w['reproduced']:.4g} ("
+                     f"{'bit for bit' if w['bit_identical'] else '**not bit for bit**'}), float64 {w['float64']:.4g}")
+        lines += ["", f"Worst run found ({verdict}, by {w['method']}): margin {w['objective']:.4g}; "
+                      f"`{w['counterexample']}`" + again]
+        if h is None:
+            lines += ["", "| quantity | value |", "|---|---|"]
+            lines += [f"| {k} | {v if isinstance(v, str) else f'{v:.6g}'} |" for k, v in w["point"].items()]
         if cr["failures"]:
             lines += ["", "Distinct failures: " + ", ".join(f"`{f['config']}` ({f['objective']:.3g})"
                                                               for f in cr["failures"])]
+        weak = [e for e in [w, *cr["failures"]] if e.get("fragile")]
+        if weak:
+            lines += ["", "Numerically fragile (the verdict flips in float64, so rounding decides it; float32 / float64 "
+                          "margins): " + ", ".join(f"`{e.get('counterexample') or e.get('config')}` "
+                                                   f"({e['objective']:.4g} / {e['float64']:.4g})" for e in weak)]
         t = cr.get("targets")
         if t:
             reach = ("never" if t["gradient_runs_to_reach"] is None else

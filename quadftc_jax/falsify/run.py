@@ -3,7 +3,6 @@ run as a simulate config (re-simulated), the distinct failures and the report.""
 
 from __future__ import annotations
 
-import math
 import os
 import sys
 import time
@@ -53,17 +52,34 @@ def write_point(path: str, box: Box, params: Params, controller: str, seed: int,
     header = [f"{what}: quadftc falsify, {controller}, found by {method}",
               f"objective {obj!r} ({'a failure' if obj <= 0 else 'not a failure'}); margins "
               + ", ".join(f"{n} {v:.4g}" for n, v in zip(reqs.names, marg, strict=True) if not np.isnan(v)),
-              f"arm: {box.arm_label(arm)}", "re-fly: quadftc simulate THIS_FILE"]
+              f"arm: {box.arm_label(arm)}", "re-fly: quadftc simulate THIS_FILE (its [layout]: the searched margin, bit for bit)"]
     os.makedirs(os.path.dirname(path), exist_ok=True)
     report.write_text(path, config_text(box, params, controller, seed, z, arm, header))
     return {"objective": obj, "method": method, "arm": box.arm_label(arm), "point": box.point(z, arm)}
 
 
-def fragile(searched: float, reproduced: float) -> bool:
-    """True when ``quadftc simulate``'s single-run program gives the worst run another margin than the
-    campaign's batched program that scored it (beyond 1e-3, absolute and relative): float32 rounding
-    differences between the two programs then decide the run's outcome (e.g. whether it diverges)."""
-    return not math.isclose(searched, reproduced, rel_tol=1e-3, abs_tol=1e-3)
+def fragile(searched: float, float64: float) -> bool:
+    """True when the run's verdict (a failure: margin <= 0) differs between the precision that scored it and
+    float64: rounding, not the controller, then decides its outcome (e.g. whether it diverges)."""
+    return (searched <= 0) != (float64 <= 0)
+
+
+def refly(entry: dict, path: str, reqs, requirement: str | None) -> dict:
+    """``entry`` (a written point's summary) with its margin re-flown from ``path`` as ``quadftc simulate``
+    flies it (``reproduced``; ``bit_identical`` to the searched one) and in float64 (``float64``, ``fragile``)."""
+    def sel(r):
+        return float(select(np.array([[np.nan if v is None else v for v in r["margins"].values()]]), reqs.names,
+                            requirement)[0])
+
+    a, b = sel(resimulate(path)), sel(resimulate(path, float64=True))
+    return entry | {"reproduced": a, "bit_identical": a == entry["objective"], "float64": b,
+                    "fragile": fragile(entry["objective"], b)}
+
+
+def headline(worst: dict, fails: list) -> dict | None:
+    """The worst failure that holds in both precisions (lowest margin, <= 0, and <= 0 in float64), or None."""
+    held = [e for e in [worst, *fails] if e["objective"] <= 0 and e.get("float64", e["objective"]) <= 0]
+    return min(held, key=lambda e: e["objective"]) if held else None
 
 
 def search(config_path: str, out: str, *, controller: str | None = None, flags: dict | None = None,
@@ -95,10 +111,7 @@ def search(config_path: str, out: str, *, controller: str | None = None, flags: 
                                                                                     strict=True))}
         if opts.verify:
             with clock.phase("flying"):
-                again = resimulate(path, reqs)
-            vals = np.array([[np.nan if v is None else v for v in again["margins"].values()]])
-            worst["reproduced"] = float(select(vals, reqs.names, opts.requirement)[0])
-            worst["fragile"] = fragile(worst["objective"], worst["reproduced"])
+                worst = refly(worst, path, reqs, opts.requirement)
         fails = []
         with clock.phase("metrics"):
             distinct = report.distinct_failures(cands, opts.top_k, opts.dedup)
@@ -109,8 +122,11 @@ def search(config_path: str, out: str, *, controller: str | None = None, flags: 
                 p = os.path.join(cdir, "failures", f"failure_{k + 1:02d}.toml")
                 fails.append(write_point(p, box, params, c, opts.seed, cand, f"distinct failure {k + 1}", reqs)
                              | {"config": os.path.relpath(p, out)})
+        if opts.verify:
+            with clock.phase("flying"):
+                fails = [refly(f, os.path.join(out, f["config"]), reqs, opts.requirement) for f in fails]
         rep["controllers"][c] = {"methods": summaries, "worst": worst, "violation_found": bool(cands[0][0] <= 0),
-                                 "failures": fails, "targets": targets}
+                                 "failures": fails, "targets": targets, "headline": headline(worst, fails)}
     with clock.phase("writing"):  # report.json, report.md (curves.png: plots)
         report.write(out, rep)
     clock.report(os.path.join(out, "report.json"))

@@ -12,6 +12,7 @@ import os
 MAX_HORIZON = 3600.0  # [s] one hour of flight; longer runs are refused rather than left to exhaust memory
 MAX_STEPS = 10_000_000  # RK4 steps of one run (horizon / dt): its log is held in memory (~3 GB at log_every 1)
 SEED_MAX = 2**32 - 1  # jax.random.key keeps 32 bits of an int seed: 2**32 and -1 would repeat 0 and 2**32 - 1
+VECTOR = 16  # runs: a compiled batch is a whole number of 16-run vectors (campaign.execute.flown_batch)
 CAMPAIGN_SEED_MAX = 2**31 - 1  # the campaign sampler's jitted key takes the seed as an int32
 MAX_RUNS = 1_000_000  # runs of a campaign: runs.csv is assembled in memory (a few kB a row, GBs at this bound)
 MAX_TUNE_RUNS = 10_000  # scenarios of a tuning set (built one by one, then vmapped in one batch)

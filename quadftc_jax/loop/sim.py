@@ -165,6 +165,19 @@ def compiled_rollout(params: Params, scen: Scenario, key, cfg: SimConfig):
     return _EXECUTABLES[sig], time.perf_counter() - t0
 
 
+def prepare(scenario: Scenario, params: Params, config: SimConfig, key) -> tuple[Scenario, Params]:
+    """Check one run's inputs as ``simulate`` does (ValueError naming the field) and give a plug-in controller
+    its default gains unless given: (scenario, params)."""
+    if isinstance(key, (int, np.integer)) and not 0 <= key < 2**32:
+        raise ValueError(f"seed = {key}: must be an integer in [0, 2**32)")
+    validate_config(config)
+    params = with_defaults(params, [config.controller])  # a plug-in's gains: its defaults unless given
+    validate_params(params)
+    validate_scenario(scenario)
+    validate_start(params, scenario, config)
+    return scenario, params
+
+
 def simulate(scenario: Scenario | None = None, params: Params | None = None,
              config: SimConfig | None = None, key=0, on_compiled=None):
     """Validate, run one closed loop (jitted) and return its Record as numpy arrays.
@@ -173,16 +186,10 @@ def simulate(scenario: Scenario | None = None, params: Params | None = None,
     ``SimConfig()``; key: int seed in [0, 2**32) or a jax PRNG key (the disturbance draws);
     on_compiled: called with the compile time [s] before the run flies (not called when already compiled).
     """
-    if isinstance(key, (int, np.integer)) and not 0 <= key < 2**32:
-        raise ValueError(f"seed = {key}: must be an integer in [0, 2**32)")
     scenario = paper() if scenario is None else scenario
     params = Params.paper() if params is None else params
     config = SimConfig() if config is None else config
-    validate_config(config)
-    params = with_defaults(params, [config.controller])  # a plug-in's gains: its defaults unless given
-    validate_params(params)
-    validate_scenario(scenario)
-    validate_start(params, scenario, config)
+    scenario, params = prepare(scenario, params, config, key)
     with jax.enable_x64(config.dtype == "float64"):
         key = jax.random.key(key) if isinstance(key, (int, np.integer)) else key
         p = cast_floats(params, config.jnp_dtype)

@@ -72,6 +72,25 @@ def _run(scen, params, cfg, seed, cmd: str):
     return rec, m, wall
 
 
+def _run_lane(scen, params, cfg, seed, reqs, layout: dict):
+    """One validated run flown as lane 0 of a campaign's batch (``execute.fly_lane``, the run file's
+    ``[layout]``): (Record, Metrics, verdict dict, wall s)."""
+    import jax
+
+    from quadftc_jax.campaign.execute import fly_lane
+    from quadftc_jax.formats.limits import VECTOR
+    from quadftc_jax.loop.sim import prepare
+    from quadftc_jax.verdicts.requirements import margin_dict
+
+    scen, params = prepare(scen, params, cfg, seed)
+    lanes, varied = int(layout.get("lanes", VECTOR)), frozenset(layout.get("varied", []))
+    say(f"simulate: {cfg.controller} as lane 0 of {lanes} in a campaign's layout (per run: "
+        f"{', '.join(sorted(varied)) or 'nothing'}): compiling and flying ...")
+    t0 = time.perf_counter()
+    rec, m, marg = fly_lane(scen, params, cfg, jax.random.key(seed), varied, reqs, lanes)
+    return rec, m, margin_dict(marg, reqs), time.perf_counter() - t0
+
+
 def _verdict(req: dict) -> str:
     """'requirements held (margin 0.42)' or 'FAILED tracking, actuators (margin -0.3)'."""
     if req["held"]:
@@ -154,7 +173,7 @@ def cmd_reproduce(args) -> int:
 def cmd_simulate(args) -> int:
     from quadftc_jax import registry
     from quadftc_jax.campaign.run import versions
-    from quadftc_jax.formats.config import from_dict, load_gains, load_toml
+    from quadftc_jax.formats.config import from_dict, load_gains, load_toml, read_toml
     from quadftc_jax.formats.schema.vehicle import table as vehicle_table
     from quadftc_jax.loop.check import check_flight
     from quadftc_jax.model.params import Params, SimConfig, validate_config
@@ -195,8 +214,13 @@ def cmd_simulate(args) -> int:
     validate_config(cfg)
     check_flight(cfg.controller, params, scen, cfg)
     warn_late_faults(scen, cfg)
-    rec, m, wall = _run(scen, params, cfg, seed, "simulate")
-    req = requirements.run_margins(rec, scen, params, cfg)
+    raw = read_toml(args.config) if args.config else {}  # checked by load_toml
+    reqs = requirements.build(raw.get("requirements"))
+    if raw.get("layout") is not None:  # as lane 0 of a campaign's batch: its numbers bit for bit
+        rec, m, req, wall = _run_lane(scen, params, cfg, seed, reqs, raw["layout"])
+    else:
+        rec, m, wall = _run(scen, params, cfg, seed, "simulate")
+        req = requirements.run_margins(rec, scen, params, cfg, reqs)
     os.makedirs(args.out, exist_ok=True)
     save_trajectory(os.path.join(args.out, "trajectory.npz"), rec)
     excess = motor_excess(rec, params.actuators)

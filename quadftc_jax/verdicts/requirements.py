@@ -36,6 +36,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from quadftc_jax.control.ppf import ratio
 from quadftc_jax.formats.schema.common import read
@@ -198,5 +199,13 @@ def run_margins(rec: Record, scen: Scenario, params, cfg, reqs: Requirements = D
         m = _margins_jit(Record(*(None if a is None else jnp.asarray(a) for a in rec)), cast_floats(scen, dtype),
                          cast_floats(params.ppf, dtype), cast_floats(params.actuators, dtype), float(cfg.horizon),
                          reqs, 0.0)
-    vals = {n: (None if math.isnan(v) else float(v)) for n, v in zip(reqs.names, m.value.tolist(), strict=True)}
-    return {"held": bool(m.min > 0), "margin_min": float(m.min), "margins": vals}
+    return margin_dict(np.asarray(m.value), reqs)
+
+
+def margin_dict(value, reqs: Requirements) -> dict:
+    """The JSON-ready verdict of one run's margins ``value`` (n,) in ``reqs.names`` order (NaN: does not apply)."""
+    vals = {n: (None if math.isnan(v) else float(v)) for n, v in zip(reqs.names, np.asarray(value).tolist(),
+                                                                      strict=True)}
+    applied = [v for v in vals.values() if v is not None]
+    low = min(applied) if applied else float(BIG)
+    return {"held": bool(low > 0), "margin_min": float(low), "margins": vals}

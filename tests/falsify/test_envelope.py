@@ -6,7 +6,6 @@ import pytest
 
 from quadftc_jax.falsify import envelope
 from quadftc_jax.falsify.counterexample import resimulate
-from quadftc_jax.falsify.options import load
 from quadftc_jax.formats.limits import ConfigError
 
 from .conftest import write_cfg
@@ -22,7 +21,7 @@ def env(tmp_path_factory):
 
 
 def test_bisection_brackets_the_smallest_failing_severity(env):
-    cfg, out, rep = env
+    _cfg, out, rep = env
     rows = rep["controllers"]["asmc"]
     assert set(rows) == {"z", "psi"}
     z = rows["z"]
@@ -31,8 +30,7 @@ def test_bisection_brackets_the_smallest_failing_severity(env):
     tried = {s: o for s, o in z["tried"]}
     assert tried[b] <= 0 < tried[a] and tried[0.9] <= 0
     assert 0.1 < b < 0.9  # a z-channel loss of 0.9 breaks the altitude requirement, none does not
-    spec, _, _ = load(cfg)
-    assert resimulate(os.path.join(out, z["config"]), spec.requirements)["margins"]["altitude_loss"] <= 1e-3
+    assert resimulate(os.path.join(out, z["config"]))["margins"]["altitude_loss"] <= 1e-3
     psi = rows["psi"]  # a yaw-channel loss does not cost altitude within 1 s
     assert psi["smallest_failing_severity"] is None and psi["tried"][0][1] > 0
     text = envelope.table(rep)

@@ -17,6 +17,7 @@ from quadftc_jax.formats.config import load_toml
 from quadftc_jax.formats.limits import ConfigError
 from quadftc_jax.loop.sim import simulate
 from quadftc_jax.model.params import Params
+from quadftc_jax.tools.cli import main
 from quadftc_jax.verdicts.requirements import run_margins
 
 
@@ -43,21 +44,29 @@ def test_each_method_finds_the_known_worst_case(searched, cfg):
     assert rep["controllers"]["asmc"]["violation_found"]
 
 
-def test_counterexample_reproduces_its_margin_through_simulate(searched):
+def test_counterexample_reflies_bit_for_bit_through_simulate(searched, tmp_path):
+    """`quadftc simulate` of the written worst run flies it in the search's batched layout ([layout]) under the
+    campaign's [requirements]: the very margin the search scored, bit for bit, and the float64 one close by."""
     out, rep = searched
-    w = rep["controllers"]["asmc"]["worst"]
-    scen, params, cfg, seed = load_toml(os.path.join(out, w["counterexample"]))
+    c = rep["controllers"]["asmc"]
+    w = c["worst"]
+    path = os.path.join(out, w["counterexample"])
+    scen, params, cfg, seed = load_toml(path)
     assert (cfg.controller, cfg.sign, cfg.dt, seed) == ("asmc", "tanh", 0.005, 0)
-    again = run_margins(simulate(scen, params, cfg, key=seed), scen, params, cfg)
-    assert again["margins"]["altitude_loss"] == pytest.approx(w["objective"], abs=1e-3)
-    assert w["reproduced"] == pytest.approx(w["objective"], abs=1e-3) and w["fragile"] is False
+    assert w["reproduced"] == w["objective"] and w["bit_identical"] and w["fragile"] is False
+    assert abs(w["float64"] - w["objective"]) < 1e-2 and c["headline"]["objective"] == w["objective"]
+    assert main(["simulate", path, "--out", str(tmp_path / "s")]) == 0
+    m = json.loads((tmp_path / "s" / "metrics.json").read_text())
+    assert m["requirements"]["margins"]["altitude_loss"] == w["objective"]
+    assert (tmp_path / "s" / "trajectory.npz").exists()
+    single = run_margins(simulate(scen, params, cfg, key=seed), scen, params, cfg)  # the single-run program
+    assert single["margins"]["altitude_loss"] == pytest.approx(w["objective"], abs=1e-3)
 
 
-def test_a_worst_run_is_fragile_when_the_two_programs_disagree():
-    # measured on faults_mc (benchmarks/bench_falsify.py --dt 0.005): batched -16.53 (diverged at 9.26 s),
-    # simulate's single-run program -6.30 (float32 and float64 alike)
-    assert fragile(-16.52695, -6.304) and fragile(0.5, 0.49) and fragile(-0.0005, 0.0012)
-    assert not fragile(-15.78896, -15.78896) and not fragile(-8.2, -8.2004) and not fragile(0.0, 0.0009)
+def test_a_run_is_fragile_when_its_verdict_flips_in_float64():
+    # measured on faults_mc (benchmarks/bench_falsify.py --dt 0.005): batched float32 -16.53 (diverged at 9.26 s)
+    assert fragile(-16.52695, 0.31) and fragile(0.5, -0.01) and fragile(-0.0005, 0.0012)
+    assert not fragile(-16.52695, -6.304) and not fragile(0.5, 0.49) and not fragile(0.0, -0.0009)
 
 
 def test_report_files_curves_and_distinct_failures(searched):

@@ -6,10 +6,11 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from quadftc_jax.formats.limits import SEED_MAX
+from quadftc_jax.formats.limits import SEED_MAX, VECTOR
 from quadftc_jax.formats.schema.common import Real, Table
 from quadftc_jax.formats.schema.gains import RunGains, vec
 from quadftc_jax.formats.schema.reference import ReferenceTable
+from quadftc_jax.formats.schema.requirements import RequirementsTable
 from quadftc_jax.formats.schema.sim import SimTable
 from quadftc_jax.formats.schema.vehicle import VehicleTable
 from quadftc_jax.formats.schema.wind import WindTable
@@ -52,6 +53,19 @@ class FaultTable(Table):
         return self
 
 
+GROUPS = ("vehicle", "ppf", "nftsm", "asmc", "se3", "observer", "tsekf", "actuators")  # Params groups a layout
+#                                                                                          may give per run
+
+
+class LayoutTable(Table):
+    """Fly the run as lane 0 of a campaign's batched program (what a falsify counterexample records): its
+    numbers, metrics and margins are then bit for bit those of the same run in the campaign or the search."""
+
+    lanes: int = Field(VECTOR, ge=VECTOR, le=4096, multiple_of=VECTOR,
+                       description=f"runs in the batch it flies in (a multiple of {VECTOR})")
+    varied: list[Literal[GROUPS]] = Field([], description="the Params groups given per run (the others shared)")
+
+
 class RunFile(Table):
     """One run: the base scenario, what replaces its parts, the static config and gains."""
 
@@ -69,6 +83,10 @@ class RunFile(Table):
     wind: WindTable | None = Field(None, description="steady wind, turbulence and gust (default: calm air)")
     vehicle: VehicleTable | None = Field(None, description="the airframe (default: the paper's)")
     gains: RunGains = RunGains()
+    requirements: RequirementsTable = Field(RequirementsTable(), description="the requirements of the run's verdict "
+                                                                             "(over the defaults)")
+    layout: LayoutTable | None = Field(None, description="fly it in a campaign's batched layout (default: the "
+                                                         "single-run program)")
 
     @model_validator(mode="after")
     def _one_fault_per_channel(self):
