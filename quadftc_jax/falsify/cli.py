@@ -76,9 +76,10 @@ def main(args) -> int:
     for c, cr in rep["controllers"].items():
         best = ", ".join(f"{n} {m['best']:.4g}" for n, m in cr["methods"].items())
         w = cr["worst"]
-        again = f" (re-simulated {w['reproduced']:.4g}{', FRAGILE' if w.get('fragile') else ''})" \
-            if "reproduced" in w else ""
+        again = (f" (re-flown {w['reproduced']:.4g}{'' if w['bit_identical'] else ', NOT bit for bit'}, float64 "
+                 f"{w['float64']:.4g}{', FRAGILE' if w['fragile'] else ''})") if "reproduced" in w else ""
+        where = os.path.join(out, w["counterexample"]) if w["counterexample"] else f"not written ({w['unwritable']})"
         print(f"{c}: {'VIOLATION' if cr['violation_found'] else 'no violation found'}; best margin by method: {best}; "
-              f"worst {w['objective']:.4g}{again} -> {os.path.join(out, w['counterexample'])}")
+              f"worst {w['objective']:.4g}{again} -> {where}")
     print(f"wrote report.json, report.md, curves.png and counterexample configs to {out}")
     return 0

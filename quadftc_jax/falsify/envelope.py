@@ -80,9 +80,9 @@ def envelope(config_path: str, out: str, *, controller: str | None = None, flags
             if fail is not None:
                 box = base.hold({CHANNEL: ch, SEVERITY: fail["severity"]}, "envelope")
                 p = os.path.join(out, c, "envelope", f"{ch}.toml")
-                rows[ch]["config"] = os.path.relpath(p, out)
                 rows[ch]["failure"] = write_point(p, box, params, c, opts.seed, tuple(fail["cand"]),
                                                   f"smallest failing {ch} severity found", reqs)
+                rows[ch]["config"] = None if "unwritable" in rows[ch]["failure"] else os.path.relpath(p, out)
         rep["controllers"][c] = rows
     write(out, rep)
     return rep

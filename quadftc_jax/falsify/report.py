@@ -130,13 +130,13 @@ def markdown(rep: dict) -> str:
         if "reproduced" in w:
             again = (f"; `quadftc simulate` of it: {w['reproduced']:.4g} ("
                      f"{'bit for bit' if w['bit_identical'] else '**not bit for bit**'}), float64 {w['float64']:.4g}")
-        lines += ["", f"Worst run found ({verdict}, by {w['method']}): margin {w['objective']:.4g}; "
-                      f"`{w['counterexample']}`" + again]
+        where = f"`{w['counterexample']}`" if w["counterexample"] else f"not written: {w['unwritable']}"
+        lines += ["", f"Worst run found ({verdict}, by {w['method']}): margin {w['objective']:.4g}; {where}" + again]
         if h is None:
             lines += ["", "| quantity | value |", "|---|---|"]
             lines += [f"| {k} | {v if isinstance(v, str) else f'{v:.6g}'} |" for k, v in w["point"].items()]
         if cr["failures"]:
-            lines += ["", "Distinct failures: " + ", ".join(f"`{f['config']}` ({f['objective']:.3g})"
+            lines += ["", "Distinct failures: " + ", ".join(f"`{f['config'] or 'not written'}` ({f['objective']:.3g})"
                                                               for f in cr["failures"])]
         weak = [e for e in [w, *cr["failures"]] if e.get("fragile")]
         if weak:

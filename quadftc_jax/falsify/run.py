@@ -53,9 +53,14 @@ def write_point(path: str, box: Box, params: Params, controller: str, seed: int,
               f"objective {obj!r} ({'a failure' if obj <= 0 else 'not a failure'}); margins "
               + ", ".join(f"{n} {v:.4g}" for n, v in zip(reqs.names, marg, strict=True) if not np.isnan(v)),
               f"arm: {box.arm_label(arm)}", "re-fly: quadftc simulate THIS_FILE (its [layout]: the searched margin, bit for bit)"]
+    summary = {"objective": obj, "method": method, "arm": box.arm_label(arm), "point": box.point(z, arm)}
+    try:
+        text = config_text(box, params, controller, seed, z, arm, header)
+    except ValueError as e:  # a run with no run-file form (e.g. a vehicle varied per run): said, not written
+        return summary | {"unwritable": str(e)}
     os.makedirs(os.path.dirname(path), exist_ok=True)
-    report.write_text(path, config_text(box, params, controller, seed, z, arm, header))
-    return {"objective": obj, "method": method, "arm": box.arm_label(arm), "point": box.point(z, arm)}
+    report.write_text(path, text)
+    return summary
 
 
 def fragile(searched: float, float64: float) -> bool:
@@ -107,9 +112,9 @@ def search(config_path: str, out: str, *, controller: str | None = None, flags: 
         path = os.path.join(cdir, "counterexample.toml")
         with clock.phase("writing"):
             worst = write_point(path, box, params, c, opts.seed, cands[0], "the worst run found", reqs)
-        worst |= {"counterexample": os.path.relpath(path, out), "margins": dict(zip(reqs.names, cands[0][4].tolist(),
-                                                                                    strict=True))}
-        if opts.verify:
+        worst |= {"counterexample": None if "unwritable" in worst else os.path.relpath(path, out),
+                  "margins": dict(zip(reqs.names, cands[0][4].tolist(), strict=True))}
+        if opts.verify and worst["counterexample"]:
             with clock.phase("flying"):
                 worst = refly(worst, path, reqs, opts.requirement)
         fails = []
@@ -120,11 +125,12 @@ def search(config_path: str, out: str, *, controller: str | None = None, flags: 
         with clock.phase("writing"):
             for k, cand in enumerate(distinct):
                 p = os.path.join(cdir, "failures", f"failure_{k + 1:02d}.toml")
-                fails.append(write_point(p, box, params, c, opts.seed, cand, f"distinct failure {k + 1}", reqs)
-                             | {"config": os.path.relpath(p, out)})
+                f = write_point(p, box, params, c, opts.seed, cand, f"distinct failure {k + 1}", reqs)
+                fails.append(f | {"config": None if "unwritable" in f else os.path.relpath(p, out)})
         if opts.verify:
             with clock.phase("flying"):
-                fails = [refly(f, os.path.join(out, f["config"]), reqs, opts.requirement) for f in fails]
+                fails = [refly(f, os.path.join(out, f["config"]), reqs, opts.requirement) if f["config"] else f
+                         for f in fails]
         rep["controllers"][c] = {"methods": summaries, "worst": worst, "violation_found": bool(cands[0][0] <= 0),
                                  "failures": fails, "targets": targets, "headline": headline(worst, fails)}
     with clock.phase("writing"):  # report.json, report.md (curves.png: plots)
