@@ -10,10 +10,10 @@ from quadftc_jax import configs
 from quadftc_jax.tools import cli
 from quadftc_jax.tools.cli import main
 
-KINDS = {"control_rate": "campaign", "crazyflie_mission": "campaign", "faults_mc": "campaign",
+KINDS = {"control_rate": "campaign", "crazyflie_asmc": "gains", "crazyflie_mission": "campaign", "faults_mc": "campaign",
          "figure8_se3": "campaign",
          "grid_severity_onset": "campaign", "paper": "run", "paper_motor4": "run", "tune_motors": "tune",
-         "tune_paper": "tune", "tune_paper_long": "tune"}
+         "tune_crazyflie": "tune", "tune_paper": "tune", "tune_paper_long": "tune"}
 TAKES_A_CONFIG = {"simulate": "paper", "campaign": "faults_mc", "tune": "tune_paper_long", "falsify": "faults_mc"}
 
 
@@ -77,15 +77,17 @@ def test_configs_name_prints_the_file_and_an_unknown_name_is_refused(capsys):
         assert capsys.readouterr().out == f.read()
     assert main(["configs", "faults_mx"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "faults_mx: not a shipped config; shipped: control_rate, crazyflie_mission" in err[0]
+    assert len(err) == 1 and "faults_mx: not a shipped config; shipped: control_rate, crazyflie_asmc, crazyflie_mission" in err[0]
 
 
 @pytest.mark.parametrize("name", sorted(KINDS))
 def test_each_shipped_config_is_read_by_the_reader_of_its_kind(name):
     from quadftc_jax import campaign
-    from quadftc_jax.formats.config import load_toml
+    from quadftc_jax.formats.config import load_gains, load_toml
+    from quadftc_jax.model.params import Params
     from quadftc_jax.tune import tconfig
 
     path = configs.path(name)
-    read = {"run": load_toml, "campaign": campaign.load, "tune": lambda p: tconfig.load(p, None)}
+    read = {"run": load_toml, "campaign": campaign.load, "tune": lambda p: tconfig.load(p, None),
+            "gains": lambda p: load_gains(p, Params.paper())}
     assert read[configs.kind(path)](path) is not None

@@ -1,4 +1,4 @@
-"""The shipped configs (package data): run, campaign and tune files, each found by its name.
+"""The shipped configs (package data): run, campaign, tune and gains files, each found by its name.
 
 Every command that takes a config file also takes a shipped config's name (``quadftc campaign faults_mc``);
 ``quadftc configs`` lists them and ``quadftc configs NAME`` prints one to copy and edit. No JAX import.
@@ -13,6 +13,7 @@ from importlib import resources
 from quadftc_jax.formats.limits import ConfigError
 
 TUNE_TABLES = {"train", "validation", "heldout", "objective", "optimizer", "gradient_free"}
+GAINS_GROUPS = {"nftsm", "asmc", "se3", "ppf", "observer", "tsekf"}  # a file of only these tables is a gains file
 
 
 def names() -> list[str]:
@@ -43,9 +44,12 @@ def resolve(arg: str) -> str:
 
 
 def kind(file: str) -> str:
-    """"tune" (a file with tune tables), "campaign" (a [campaign] table) or "run" (a `quadftc simulate` config)."""
+    """"tune" (a file with tune tables), "campaign" (a [campaign] table), "gains" (only gains groups: a
+    ``--gains`` file) or "run" (a `quadftc simulate` config)."""
     with open(file, "rb") as f:
         d = tomllib.load(f)
+    if d and set(d) <= GAINS_GROUPS:
+        return "gains"
     return "tune" if TUNE_TABLES & set(d) else "campaign" if "campaign" in d else "run"
 
 
@@ -59,3 +63,14 @@ def header(file: str) -> str:
 def table() -> list[tuple[str, str, str]]:
     """(name, kind, first header line) of every shipped config."""
     return [(n, kind(path(n)), header(path(n))) for n in names()]
+
+
+def shown(file: str) -> str:
+    """How a command names the config ``file`` in what it writes: a shipped config by its name, another file
+    as given (no machine path for a shipped one)."""
+    stem = os.path.basename(file).removesuffix(".toml")
+    try:
+        same = stem in names() and os.path.samefile(file, path(stem))
+    except OSError:
+        same = False
+    return stem if same else file

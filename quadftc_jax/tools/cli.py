@@ -472,7 +472,8 @@ def _simulate_args(s) -> None:
     s.add_argument("--vehicle", metavar="NAME|FILE", help="airframe: a library name (paper, crazyflie, px4_quadx) or "
                    "a TOML file holding a [vehicle] table (replaces the config's)")
     s.add_argument("--gains", metavar="FILE",
-                   help="gains file (TOML [group] tables, as written by `quadftc tune`) over the config's")
+                   help="gains file (TOML [group] tables, as written by `quadftc tune`), or a shipped one's name, over "
+                        "the config's")
     s.add_argument("--out", default="results/simulate", help="output folder")
 
 
@@ -489,7 +490,8 @@ def _campaign_args(c) -> None:
     c.add_argument("--controllers", metavar="A,B,...",
                    help=f"comma-separated: names ({', '.join(CONTROLLER_NAMES)}, quadftc controllers) or specs "
                         "(mypkg.pid:PID, ./pid.py:PID) (default: campaign.controllers of the file)")
-    c.add_argument("--gains", metavar="FILE", help="gains file ([group] tables, as written by `quadftc tune`)")
+    c.add_argument("--gains", metavar="FILE", help="gains file ([group] tables, as written by `quadftc tune`), or a "
+                                                   "shipped one's name")
     c.add_argument("--vehicle", metavar="NAME|FILE", help="airframe: a library name or a TOML file holding a "
                    "[vehicle] table (replaces the file's)")
     c.add_argument("--save-trajectories", type=int, default=0, dest="save_trajectories", metavar="K",
@@ -606,6 +608,8 @@ def main(argv=None) -> int:
         cache.enable()  # the persistent compilation cache (QUADFTC_CACHE_DIR moves it, =off: none)
         if getattr(args, "config", None) is not None:  # a file, or a shipped config's name
             args.config = configs.resolve(args.config)
+        if getattr(args, "gains", None) is not None:  # a gains file, or a shipped one's name
+            args.gains = configs.resolve(args.gains)
         rc = args.func(args)
         clock.finish(quiet=getattr(args, "quiet", False))
         return rc

@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from quadftc_jax import registry
+from quadftc_jax import configs, registry
 from quadftc_jax.campaign import results
 from quadftc_jax.formats.config import ConfigError
 from quadftc_jax.formats.tables import read_toml
@@ -183,7 +183,8 @@ def _tune(tc: TuneConfig, config_path: str, out: str, resume: bool, stream, skip
                "(heldout.gains = \"best\")")
     with clock.phase("writing"):
         label = registry.controller(tc.space.controller).label.split(" (")[0]
-        _write_tuned(out, tuned, f"{label} gains tuned by `quadftc tune {config_path}`: {how}", tc.space)
+        _write_tuned(out, tuned, f"{label} ({tc.space.controller}) gains tuned by `quadftc tune "
+                                 f"{configs.shown(config_path)}`: {how}", tc.space)
         write_gains(os.path.join(out, "initial_gains.toml"), tc.base, "the initial gains of the tune config", tc.space)
     _say(stream, f"held-out proof campaign: {tc.heldout_spec.runs} runs x {tc.cfg.horizon:g} s, initial and tuned "
                  f"gains ({how})")
