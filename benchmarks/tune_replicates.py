@@ -85,7 +85,8 @@ def main():
         os.makedirs(d, exist_ok=True)
         cfg = os.path.join(d, "config.toml")
         with open(cfg, "w") as f:
-            f.write(f"# {a.config}, replicate {r} (benchmarks/tune_replicates.py)\n" + dumps(seeded(raw, a.seed_base, r)))
+            f.write(f"# {a.config}, replicate {r} (benchmarks/tune_replicates.py)\n"
+                    + dumps(seeded(raw, a.seed_base, r)))
         with jax.enable_x64(False):
             rows.append(one(cfg, d, a.controller))
         row = rows[-1]

@@ -10,7 +10,8 @@ from quadftc_jax import configs
 from quadftc_jax.tools import cli
 from quadftc_jax.tools.cli import main
 
-KINDS = {"control_rate": "campaign", "crazyflie_asmc": "gains", "crazyflie_mission": "campaign", "faults_mc": "campaign",
+KINDS = {"control_rate": "campaign", "crazyflie_asmc": "gains", "crazyflie_mission": "campaign",
+         "faults_mc": "campaign",
          "figure8_se3": "campaign",
          "grid_severity_onset": "campaign", "paper": "run", "paper_motor4": "run", "tune_motors": "tune",
          "tune_crazyflie": "tune", "tune_paper": "tune", "tune_paper_long": "tune"}
@@ -77,7 +78,8 @@ def test_configs_name_prints_the_file_and_an_unknown_name_is_refused(capsys):
         assert capsys.readouterr().out == f.read()
     assert main(["configs", "faults_mx"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "faults_mx: not a shipped config; shipped: control_rate, crazyflie_asmc, crazyflie_mission" in err[0]
+    assert len(err) == 1
+    assert "faults_mx: not a shipped config; shipped: control_rate, crazyflie_asmc, crazyflie_mission" in err[0]
 
 
 @pytest.mark.parametrize("name", sorted(KINDS))

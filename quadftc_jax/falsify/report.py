@@ -140,8 +140,8 @@ def markdown(rep: dict) -> str:
                                                               for f in cr["failures"])]
         weak = [e for e in [w, *cr["failures"]] if e.get("fragile")]
         if weak:
-            lines += ["", "Numerically fragile (the verdict flips in float64, so rounding decides it; float32 / float64 "
-                          "margins): " + ", ".join(f"`{e.get('counterexample') or e.get('config')}` "
+            lines += ["", "Numerically fragile (the verdict flips in float64, so rounding decides it; float32 / "
+                          "float64 margins): " + ", ".join(f"`{e.get('counterexample') or e.get('config')}` "
                                                    f"({e['objective']:.4g} / {e['float64']:.4g})" for e in weak)]
         t = cr.get("targets")
         if t:

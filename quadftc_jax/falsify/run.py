@@ -52,7 +52,8 @@ def write_point(path: str, box: Box, params: Params, controller: str, seed: int,
     header = [f"{what}: quadftc falsify, {controller}, found by {method}",
               f"objective {obj!r} ({'a failure' if obj <= 0 else 'not a failure'}); margins "
               + ", ".join(f"{n} {v:.4g}" for n, v in zip(reqs.names, marg, strict=True) if not np.isnan(v)),
-              f"arm: {box.arm_label(arm)}", "re-fly: quadftc simulate THIS_FILE (its [layout]: the searched margin, bit for bit)"]
+              f"arm: {box.arm_label(arm)}",
+              "re-fly: quadftc simulate THIS_FILE (its [layout]: the searched margin, bit for bit)"]
     summary = {"objective": obj, "method": method, "arm": box.arm_label(arm), "point": box.point(z, arm)}
     try:
         text = config_text(box, params, controller, seed, z, arm, header)

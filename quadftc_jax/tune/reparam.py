@@ -9,7 +9,7 @@ floating point), and z' is placed in the gain's interval [lo, hi]:
 
 The ANFTSMC group (``nftsm``) couples its exponents, so that 1 < beta < 2 and beta < alpha hold for every u:
 
-    beta  = lo_b + (hi_b' - lo_b) z'_b                 1 <= lo_b < hi_b <= 2 (hi_b' = min(hi_b, alpha) if alpha is fixed)
+    beta  = lo_b + (hi_b' - lo_b) z'_b      1 <= lo_b < hi_b <= 2 (hi_b' = min(hi_b, alpha) if alpha is fixed)
     alpha = m_a + (hi_a - m_a) z'_a,  m_a = max(beta, lo_a)          so alpha > beta always
 
 and its other gains are log-uniform (lo > 0). The inverse maps gains inside their bounds back to u. The same

@@ -201,7 +201,8 @@ def markdown(r: dict) -> str:
     pr = h["paired"]
     held = "this iterate" if h["tuned_by"] == "gradient" else f"{h['tuned_by']}'s result"
     lines = ["# Gain tuning report", "",
-             (f"Controller {r['controller']}; free gains ({r['group']}): {', '.join(r['free'])}; {t['starts']} start(s) x {t['n']} training runs, stages (first "
+             (f"Controller {r['controller']}; free gains ({r['group']}): {', '.join(r['free'])}; {t['starts']} "
+              f"start(s) x {t['n']} training runs, stages (first "
              f"step, horizon s) {t['stages']}, mission {t['mission_horizon_s']} s; trained with sign `{t['sign']}` "
              f"({_eps(t)}), pow_eps {t['pow_eps']}, remat `{t['remat']}`, {r['dtype']}; {t['steps']} steps, "
              f"steps with a skipped start {len(t['skipped_steps'])}, runs dropped for a non-finite gradient "

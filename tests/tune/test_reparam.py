@@ -29,7 +29,8 @@ def test_any_real_vector_gives_valid_gains(dtype, free):
     with jax.enable_x64(dtype == jnp.float64):
         for scale in (1.0, 30.0, 1e4):
             u = {n: jnp.asarray(scale * rng.standard_normal(np.shape(getattr(base, n))), dtype) for n in free}
-            g = to_gains(space, u, cast_floats(base, dtype), jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), bounds))
+            b = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), bounds)
+            g = to_gains(space, u, cast_floats(base, dtype), b)
             validate_params(replace(Params.paper(), nftsm=g))  # 1 < beta < 2, alpha > beta, all > 0
             for n in free:
                 x, (lo, hi) = np.asarray(getattr(g, n), np.float64), bounds[n]
