@@ -108,6 +108,32 @@ def test_exact_margins_by_hand():
     assert m == pytest.approx(want, abs=1e-5) and lo == pytest.approx(-0.5)
 
 
+def test_a_motor_fault_opens_an_event_window():
+    """A motor's fault onset is an event like a channel fault's: recovery and altitude_loss read its window and
+    tracking excludes [t0, t0 + exclude) after it (the by-hand run above, with the load held and a motor fault at
+    5.5 s: the 0.3 m error at 9 s is inside recovery's window, the 0.5 m one at 6 s inside tracking's exclusion)."""
+    from quadftc_jax.model.actuators import no_motor_fault
+    from quadftc_jax.model.faults import with_step
+    from quadftc_jax.model.payload import constant_load
+
+    t = np.arange(T) * DT
+    e = np.zeros((T, 3))
+    e[(t >= 6.0) & (t < 6.3), 0] = 0.5
+    e[(t >= 9.0) & (t < 9.1), 0] = 0.3
+    p = Params.paper()
+    calm = dataclasses.replace(scenarios.nofault(), load=constant_load(2.0))
+    rec = _record(e_pos=e)
+
+    def m(scen):
+        out = margins(rec, cast_floats(scen, jnp.float32), p.ppf, p.actuators, H, DEFAULT, 0.0)
+        return dict(zip(DEFAULT.names, np.asarray(out.value), strict=True))
+
+    none, fault = m(calm), m(dataclasses.replace(calm, motor_fault=with_step(no_motor_fault(), 1, 0.3, 5.5)))
+    assert np.isnan(none["recovery"]) and np.isnan(none["altitude_loss"]) and none["tracking"] == pytest.approx(-1.5)
+    assert fault["recovery"] == pytest.approx(-0.5) and fault["altitude_loss"] == pytest.approx(1.0)
+    assert fault["tracking"] == pytest.approx(-0.5)  # the 0.5 m error is inside the exclusion after the fault
+
+
 def test_finite_ppf_and_requirements_that_do_not_apply():
     alive = np.arange(T) * DT < 8.0
     r = build({"ppf": {"enabled": True}, "recovery": {"within": 20.0}})

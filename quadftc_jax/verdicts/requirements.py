@@ -10,8 +10,8 @@ campaign's verdict); ``temp > 0`` replaces every min by a soft-min -temp log sum
 (and the saturation indicator by a sigmoid), a smooth lower bound that tends to the exact margin as
 temp -> 0, for gradients (tuning, worst-case search). temp is in margin units.
 
-Events are the load change and the fault onsets (``metrics.event_times``); event k's window runs
-from t_k to the next later event (or the end of the run).
+Events are the load change, the fault onsets (``metrics.event_times``) and the motor faults' onsets
+(``Scenario.motor_fault``); event k's window runs from t_k to the next later event (or the end of the run).
 
 | name | value <= threshold | samples | units |
 |---|---|---|---|
@@ -43,6 +43,7 @@ from quadftc_jax.formats.schema.common import read
 from quadftc_jax.formats.schema.requirements import RequirementsTable
 from quadftc_jax.loop import single_run
 from quadftc_jax.loop.sim import Record
+from quadftc_jax.model.faults import NONE
 from quadftc_jax.model.params import PPF, Actuators
 from quadftc_jax.model.scenarios import Scenario
 
@@ -124,7 +125,9 @@ class _Run(NamedTuple):
 def _run(rec: Record, scen: Scenario, horizon: float) -> _Run:
     from quadftc_jax.verdicts.metrics import event_times
 
-    ev = event_times(scen, horizon)
+    mf = scen.motor_fault  # a motor's fault onset is an event too (sim.actuators = "motors")
+    motors = jnp.where((mf.kind != NONE) & (mf.t0 < horizon), mf.t0, jnp.nan)
+    ev = jnp.concatenate([event_times(scen, horizon), jnp.reshape(motors, (-1,))])
     ev = jnp.where(jnp.isnan(ev), jnp.inf, ev)
     nxt = jax.vmap(lambda tk: jnp.min(jnp.where(ev > tk, ev, horizon)))(ev)
     return _Run(rec.t, ev, jnp.minimum(nxt, horizon), _safe_norm(rec.e_pos))
