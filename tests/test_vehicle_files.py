@@ -164,3 +164,18 @@ def test_every_controller_hovers_every_vehicle(controller):
     late = np.linalg.norm(e[:, t >= 2.0], axis=-1).max(axis=1)
     for name, ok, err in zip(AIRFRAMES, alive.all(axis=1), late, strict=True):
         assert ok and err < 0.1, f"{controller} on {name}: alive {ok}, max |e| after 2 s = {err:.3g} m"
+
+
+def test_a_wind_on_a_vehicle_without_body_drag_is_flagged(capsys):
+    """The wind acts through vehicle.d_lin: on the paper's airframe (none) a [wind] changes nothing, which a
+    warning line says (once), for a run file and a campaign; a vehicle with drag gets no warning."""
+    from quadftc_jax.formats.schema import vehicle as schema
+
+    schema._WARNED.clear()
+    from_dict({"wind": {"speed": 3.0}})
+    from_campaign({"wind": {"speed": 3.0}})
+    err = capsys.readouterr().err
+    assert err.count("warning: [wind] acts through the body drag vehicle.d_lin, which is 0") == 1
+    schema._WARNED.clear()
+    from_campaign({"wind": {"speed": 3.0}, "vehicle": {"name": "crazyflie"}})
+    assert "warning: [wind]" not in capsys.readouterr().err

@@ -19,7 +19,7 @@ from quadftc_jax.formats.limits import ConfigError
 from quadftc_jax.formats.schema.common import read
 from quadftc_jax.formats.schema.gains import GROUPS, GainsFile
 from quadftc_jax.formats.schema.run import MOTORS, RunFile
-from quadftc_jax.formats.schema.vehicle import airframe, params_of, with_drag
+from quadftc_jax.formats.schema.vehicle import airframe, params_of, warn_windless, with_drag
 from quadftc_jax.formats.tables import read_toml
 from quadftc_jax.model import faults as F
 from quadftc_jax.model import params as P
@@ -145,6 +145,8 @@ def from_dict(d: dict[str, Any], root: str | None = None):
         cfg = with_drag(cfg, af, "drag" in f.sim.model_fields_set)
     if auto:
         params = replace(params, ppf=auto_mu0(params.ppf, initial_error(scen), R0 if ppf.r0 is None else ppf.r0))
+    if f.wind is not None:
+        warn_windless(params.vehicle.d_lin)
     return scen, params, cfg, f.seed
 
 

@@ -112,6 +112,19 @@ def params_of(af: Airframe, dt: float, payload: float = 0.0, heaviest: float | N
     return Params.for_vehicle(af, payload)
 
 
+def warn_windless(d_lin) -> None:
+    """Print once (stderr) that a [wind] cannot act: the wind acts through the body drag, and ``d_lin`` (3,) is 0."""
+    import sys
+
+    import numpy as np
+
+    line = ("warning: [wind] acts through the body drag vehicle.d_lin, which is 0 for this vehicle (the paper's has "
+            "none): the wind changes nothing; give vehicle.d_lin (N s/m) or fly a vehicle with drag")
+    if not np.any(np.asarray(d_lin) > 0) and line not in _WARNED:
+        _WARNED.add(line)
+        print(line, file=sys.stderr)
+
+
 def with_drag(cfg, af: Airframe, given: bool):
     """``cfg`` with ``drag = True`` for a vehicle with a body drag (d_lin > 0) unless ``sim.drag`` is
     ``given``."""
