@@ -24,6 +24,8 @@ def add_parser(sub):
                                   "quantities are the search box")
     f.add_argument("--controller", metavar="C", help="search this controller only, a name or a spec (mypkg.pid:PID, "
                                                      "./pid.py:PID) (default: the file's)")
+    f.add_argument("--vehicle", metavar="NAME|FILE", help="airframe: a library name or a TOML file holding a "
+                   "[vehicle] table (replaces the file's)")
     f.add_argument("--budget", type=int, help="simulated runs per method and controller ([falsify] budget, 512)")
     f.add_argument("--method", choices=(*METHODS, "all"), help="default all; with --envelope: the inner search")
     f.add_argument("--starts", type=int, help="gradient starts flown together (default 8)")
@@ -40,6 +42,7 @@ def main(args) -> int:
     from quadftc_jax.falsify import envelope, run
     from quadftc_jax.formats.config import read_toml
     from quadftc_jax.formats.limits import check_out
+    from quadftc_jax.formats.schema.vehicle import table as vehicle_table
 
     def term(signum, frame):
         raise KeyboardInterrupt
@@ -47,8 +50,9 @@ def main(args) -> int:
     signal.signal(signal.SIGTERM, term)
     from quadftc_jax.loop.check import check_flight
 
+    vehicle = None if args.vehicle is None else vehicle_table(args.vehicle)
     spec = from_dict(read_toml(args.config), controllers=[args.controller] if args.controller else None,
-                     root=os.path.dirname(os.path.abspath(args.config)))
+                     root=os.path.dirname(os.path.abspath(args.config)), vehicle=vehicle)
     for c in spec.controllers:  # a plug-in's laws traced once on 2 runs: one line naming what fails
         check_flight(c, spec.params(), spec.base_scenario(), spec.sim)
     name = spec.name
@@ -64,11 +68,12 @@ def main(args) -> int:
     try:
         if args.envelope:
             rep = envelope.envelope(args.config, out, controller=args.controller, flags=flags, resume=args.resume,
-                                    stream=stream)
+                                    stream=stream, vehicle=vehicle)
             print(envelope.table(rep))
             print(f"wrote envelope.json, envelope.md, envelope.png to {out}")
             return 0
-        rep = run.search(args.config, out, controller=args.controller, flags=flags, resume=args.resume, stream=stream)
+        rep = run.search(args.config, out, controller=args.controller, flags=flags, resume=args.resume, stream=stream,
+                         vehicle=vehicle)
     except KeyboardInterrupt:
         print(f"quadftc: interrupted; finished steps are kept in {out}: rerun with --resume", file=sys.stderr,
               flush=True)

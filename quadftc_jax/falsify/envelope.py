@@ -50,9 +50,10 @@ def _axes(spec, hold):
 
 
 def envelope(config_path: str, out: str, *, controller: str | None = None, flags: dict | None = None,
-             resume: bool = False, stream=sys.stdout) -> dict:
-    """Run (or finish) the envelope of ``config_path`` into ``out``; returns envelope.json's content."""
-    spec, opts, _ = options.load(config_path, controller, flags)
+             resume: bool = False, stream=sys.stdout, vehicle: dict | None = None) -> dict:
+    """Run (or finish) the envelope of ``config_path`` into ``out`` (``vehicle``: a [vehicle] table replacing
+    the file's, --vehicle); returns envelope.json's content."""
+    spec, opts, _ = options.load(config_path, controller, flags, vehicle)
     channels, (lo, hi) = _axes(spec, opts.hold)
     base = from_spec(spec, opts.hold)
     params, devices = spec.params(), jax.local_devices()

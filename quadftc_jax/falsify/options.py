@@ -98,12 +98,14 @@ def surrogate_config(spec: CampaignSpec, opts: Options, controller: str) -> SimC
     return cfg
 
 
-def load(path: str, controller: str | None = None, flags: dict | None = None) -> tuple[CampaignSpec, Options, dict]:
+def load(path: str, controller: str | None = None, flags: dict | None = None,
+         vehicle: dict | None = None) -> tuple[CampaignSpec, Options, dict]:
     """(spec, options, the file's parsed table) of a campaign file; ``controller`` (--controller)
-    replaces the file's controllers."""
+    replaces the file's controllers, ``vehicle`` (--vehicle) its [vehicle] table."""
     d = read_toml(path)
     if isinstance(d.get("vary"), dict) and "control_rate" in d["vary"]:
         raise ConfigError("vary.control_rate: quadftc falsify searches one compiled program; set sim.control_rate "
                           "for a single rate")
-    spec = from_dict(d, controllers=[controller] if controller else None, root=os.path.dirname(os.path.abspath(path)))
+    spec = from_dict(d, controllers=[controller] if controller else None, root=os.path.dirname(os.path.abspath(path)),
+                     vehicle=vehicle)
     return spec, parse(d.get("falsify", {}), spec, flags), d

@@ -89,9 +89,10 @@ def headline(worst: dict, fails: list) -> dict | None:
 
 
 def search(config_path: str, out: str, *, controller: str | None = None, flags: dict | None = None,
-           resume: bool = False, stream=sys.stdout) -> dict:
-    """Run the falsification of ``config_path`` into ``out``; returns report.json's content."""
-    spec, opts, _ = options.load(config_path, controller, flags)
+           resume: bool = False, stream=sys.stdout, vehicle: dict | None = None) -> dict:
+    """Run the falsification of ``config_path`` into ``out`` (``vehicle``: a [vehicle] table replacing the
+    file's, --vehicle); returns report.json's content."""
+    spec, opts, _ = options.load(config_path, controller, flags, vehicle)
     box = from_spec(spec, opts.hold)
     params, devices = spec.params(), jax.local_devices()
     folder = Folder(out, {**spec.raw, "falsify": opts.as_dict(), "mode": "search"}, config_path, resume, opts.chunk)

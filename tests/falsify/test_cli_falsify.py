@@ -13,7 +13,7 @@ def test_cli_random_search_writes_the_folder(cfg, tmp_path, capsys):
     out = str(tmp_path / "o")
     assert cli.main(["falsify", cfg, "--method", "random", "--budget", "16", "--out", out, "--quiet"]) == 0
     text = capsys.readouterr().out
-    assert "asmc: VIOLATION" in text and "re-simulated" in text
+    assert "asmc: VIOLATION" in text and "re-flown" in text and "float64" in text
     assert os.path.exists(os.path.join(out, "asmc", "counterexample.toml"))
 
 
@@ -27,6 +27,7 @@ def test_cli_random_search_writes_the_folder(cfg, tmp_path, capsys):
     ([], 'sign = "exact"', "falsify.sign = 'exact'"),
     ([], "dt = 0.003", "falsify.dt = 0.003"),
     (["--envelope"], 'hold = { "fault0.severity" = 0.5 }', "vary.fault[0].severity"),
+    (["--vehicle", "nope"], "", "--vehicle 'nope'"),
 ])
 def test_bad_input_is_exit_2_naming_the_field(tmp_path_factory, tmp_path, capsys, args, extra, field):
     cfg = write_cfg(tmp_path_factory, "bad", extra=extra, requirement="speed" if "requirement" in field else
@@ -51,3 +52,11 @@ def test_an_unwritable_out_or_a_config_that_is_not_toml_is_exit_2(cfg, tmp_path,
             assert code == 0
             continue
         assert code == 2 and len(err) == 1 and what in err[0], err
+
+
+def test_vehicle_replaces_the_files_vehicle(cfg):
+    from quadftc_jax.falsify import options
+
+    spec, _, _ = options.load(cfg, vehicle={"name": "crazyflie"})
+    assert spec.vehicle.name == "crazyflie" and spec.raw["vehicle"] == {"name": "crazyflie"}
+    assert float(spec.params().vehicle.m0) < 0.05
