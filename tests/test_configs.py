@@ -14,7 +14,7 @@ KINDS = {"control_rate": "campaign", "crazyflie_asmc": "gains", "crazyflie_missi
          "faults_mc": "campaign",
          "figure8_se3": "campaign",
          "grid_severity_onset": "campaign", "paper": "run", "paper_motor4": "run", "tune_motors": "tune",
-         "tune_crazyflie": "tune", "tune_paper": "tune", "tune_paper_long": "tune"}
+         "tune_control_rate": "tune", "tune_crazyflie": "tune", "tune_paper": "tune", "tune_paper_long": "tune"}
 TAKES_A_CONFIG = {"simulate": "paper", "campaign": "faults_mc", "tune": "tune_paper_long", "falsify": "faults_mc"}
 
 
