@@ -48,6 +48,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--runs", default="1024,4096,16384", help="campaign sizes, comma-separated")
     ap.add_argument("--out", default=os.path.join(os.path.dirname(os.path.abspath(__file__)), "out"))
+    ap.add_argument("--bench-max", type=int, default=4096,
+                    help="largest batch the bench times (a larger campaign is compared with it: the loop's steps/s "
+                         "is flat beyond a few thousand runs, and timing a 16384 batch 4 times takes 15 min)")
     a = ap.parse_args()
     sizes = [int(x) for x in a.runs.split(",")]
     import jax
@@ -61,7 +64,7 @@ def main() -> None:
     records = []
     with tempfile.TemporaryDirectory() as tmp:
         env = {**os.environ, "QUADFTC_CACHE_DIR": os.path.join(tmp, "cache")}
-        bench = _bench(sizes, {**env, "QUADFTC_CACHE_DIR": "off"}, tmp)
+        bench = _bench(sorted({min(n, a.bench_max) for n in sizes}), {**env, "QUADFTC_CACHE_DIR": "off"}, tmp)
         for n in sizes:
             out = os.path.join(tmp, f"c{n}")
             argv = ["campaign", "--runs", str(n), "--controllers", "anftsmc", "--quiet", "--out", out]

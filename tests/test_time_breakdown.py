@@ -9,6 +9,8 @@ import sys
 import time
 import types
 
+import jax
+
 import pytest
 
 from quadftc_jax.tools import clock
@@ -65,9 +67,12 @@ def cfg(tmp_path_factory):
 def test_a_campaign_records_and_prints_where_its_time_went(cfg, tmp_path, capsys):
     assert main(["campaign", cfg, "--out", str(tmp_path / "a")]) == 0
     lines = [x for x in capsys.readouterr().out.splitlines() if x.startswith("time: ")]
-    t = json.loads((tmp_path / "a" / "summary.json").read_text())["time_s"]
+    s = json.loads((tmp_path / "a" / "summary.json").read_text())
+    t = s["time_s"]
     _sums_to_wall(t)
     assert t["flying"] + t["compile"] > 0 and t["plots"] > 0 and t["writing"] > 0 and t["metrics"] > 0
+    per = s["compile_s_this_session"]  # each controller's chunks' compile seconds, summed over the device threads
+    assert set(per) == {"asmc"} and 0 <= per["asmc"] <= t["compile"] * len(jax.local_devices()) + 1e-3
     assert lines == [clock.line(t)]
     assert main(["campaign", cfg, "--out", str(tmp_path / "q"), "--quiet"]) == 0
     assert "time: " not in capsys.readouterr().out

@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import time
 from collections.abc import Iterator
 
 import jax
@@ -31,10 +32,12 @@ from quadftc_jax.loop.parallel import on_devices
 from quadftc_jax.loop.sim import has_estimate, rollout_batch
 from quadftc_jax.model.params import Params
 from quadftc_jax.pytree import cast_floats, replace
+from quadftc_jax.tools import clock
 from quadftc_jax.verdicts import metrics
 from quadftc_jax.verdicts.requirements import Requirements, margins
 
 MARGINS = "margins"  # chunk-file key of the (B, n) requirement margins
+COMPILE = "compile_s"  # a local chunk's result key: its thread's compile seconds (not saved)
 RATE = "control_rate"  # the vary quantity flown as SimConfig.control_rate (one compiled program per value)
 
 
@@ -192,9 +195,14 @@ Task = tuple[str, int]  # (controller, chunk number)
 
 def local(spec: CampaignSpec, params: Params, chunk: int, tasks: list[Task], devices: list,
           ) -> Iterator[tuple[Task, dict]]:
-    """Yield (task, metrics) as chunks finish, one worker thread per device pulling chunks from a queue."""
-    return pool(tasks, devices, lambda t, dev: run_chunk(spec, params, t[0], chunk_indices(spec.runs, chunk, t[1]),
-                                                          chunk, dev))
+    """Yield (task, metrics) as chunks finish, one worker thread per device pulling chunks from a queue; each
+    result holds under COMPILE the seconds its thread spent compiling for it (under the CLI's clock)."""
+    def fly(t, dev):
+        t0 = time.time()
+        res = run_chunk(spec, params, t[0], chunk_indices(spec.runs, chunk, t[1]), chunk, dev)
+        return {**res, COMPILE: clock.thread_compile_s(t0)}
+
+    return pool(tasks, devices, fly)
 
 
 def pool(jobs: list, devices: list, fly) -> Iterator[tuple]:

@@ -236,11 +236,13 @@ def run(spec: CampaignSpec, out: str, *, config_path: str | None = None, gains_p
                  f"{spec.name} ({len(devs) if executor == 'local' else 'ray'} workers, chunk {chunk})")
     t0 = time.perf_counter()
     flown = []
+    compiled = dict.fromkeys(spec.controllers, 0.0)
 
     def fly(todo):
         stream = (execute.local(spec, params, chunk, todo, devs) if executor == "local"
                   else execute.ray(spec, gains, chunk, todo, address))
         for (c, k), res in stream:
+            compiled[c] += res.pop(execute.COMPILE, 0.0)
             idx = execute.chunk_indices(spec.runs, chunk, k)
             with clock.phase("writing"):
                 _save_chunk(out, manifest, c, k, idx, res)
@@ -261,6 +263,8 @@ def run(spec: CampaignSpec, out: str, *, config_path: str | None = None, gains_p
         cols = results.assemble(out, spec, table)
         summary = results.summarise(cols, spec, list(table))
     summary["wall_s_this_session"] = wall
+    if executor == "local" and clock.active():  # the compile seconds of each controller's chunks, this session
+        summary["compile_s_this_session"] = {c: round(s, 3) for c, s in compiled.items()}
     summary["runs_per_s_this_session"] = sum(flown) / wall if flown and wall > 0 else None
     with clock.phase("writing"):
         results.write_runs_csv(os.path.join(out, "runs.csv"), cols)

@@ -113,11 +113,24 @@ class Clock:
 
 _active: Clock | None = None
 _listening = False
+_thread = threading.local()  # this thread's compile spans (a campaign's chunk is flown by one thread)
 
 
 def _on_span(event: str, start_time: float, end_time: float, **kwargs) -> None:
     if _active is not None and event.startswith(COMPILE_EVENTS):
         _active.compile_span(start_time, end_time)
+        _thread.__dict__.setdefault("spans", []).append((start_time, end_time))
+
+
+def thread_compile_s(since: float) -> float:
+    """Seconds this thread spent compiling (the merged compile spans, as ``split`` counts them) from ``since``
+    (a ``time.time()`` value) to now; 0 outside the CLI's clock."""
+    total, end = 0.0, since
+    for a, b in sorted(s for s in getattr(_thread, "spans", []) if s[1] > since):
+        a = max(a, end)
+        if b > a:
+            total, end = total + b - a, b
+    return total
 
 
 def start(from_process_start: bool) -> Clock:
@@ -130,6 +143,11 @@ def start(from_process_start: bool) -> Clock:
         _listening = True
     _active = Clock(process_start() if from_process_start else None)
     return _active
+
+
+def active() -> bool:
+    """Whether a command's clock runs (the CLI)."""
+    return _active is not None
 
 
 def stop() -> None:
