@@ -108,13 +108,13 @@ def _space(f, d: dict, spec, root: str | None) -> tuple[Params, tuple, dict, Spa
     decl = registry.controller(registry.relative_to(f.gains.controller, root or ""))
     where = f"gains.controller = {f.gains.controller!r}"
     initial = d.get("gains", {}).get("initial", {})
-    fields = [x.name for x in dataclasses.fields(group(with_defaults(spec.params(), [decl.name]), decl.gains))]
+    params = with_defaults(spec.params(), [decl.name])
+    fields = [x.name for x in dataclasses.fields(group(params, decl.gains))]
     unknown = sorted(set(initial) - set(fields))
     if unknown:
         raise ConfigError(f"unknown key(s) {', '.join(f'gains.initial.{k}' for k in unknown)}; allowed: {fields} "
                           f"({decl.name}'s gains)")
-    params = with_gains(with_defaults(spec.params(), [decl.name]), {decl.gains: initial} if initial else {},
-                        "gains.initial")
+    params = with_gains(params, {decl.gains: initial} if initial else {}, "gains.initial")
     declared = decl.tunable(params) if callable(decl.tunable) else dict(decl.tunable)
     if not declared:
         raise ConfigError(f"{where}: it declares no tunable gains (Controller.tunable); nothing to tune")
@@ -127,14 +127,14 @@ def _space(f, d: dict, spec, root: str | None) -> tuple[Params, tuple, dict, Spa
     if extra:
         raise ConfigError(f"gains.bounds: only free gains can have bounds; got {extra} (free: {list(free)})")
     bounds = {n: f.gains.bounds.get(n, declared[n]) for n in free}
+    base = group(params, decl.gains)
     try:
-        space, box = space_of(decl, group(params, decl.gains), free, bounds)
+        space, box = space_of(decl, base, free, bounds)
     except ValueError as e:
         raise ConfigError(f"gains: {e}") from e
     for side, z in (("low", 0.0), ("high", 1.0)):  # every gain at one end of its box: still valid gains?
         with jax.enable_x64(True):
-            corner = gains_from_z(space, {n: np.full(np.shape(box[n][0]), z) for n in free}, group(params, decl.gains),
-                                  box)
+            corner = gains_from_z(space, {n: np.full(np.shape(box[n][0]), z) for n in free}, base, box)
         try:
             decl.validate(with_group(params, decl.gains, jax.tree_util.tree_map(np.asarray, corner)))
         except ValueError as e:
