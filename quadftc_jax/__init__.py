@@ -24,6 +24,7 @@ import importlib.abc
 import importlib.util
 import sys
 import warnings
+from typing import ClassVar
 
 _WHERE = {
     "compute_metrics": (".verdicts.metrics", "compute"), "Metrics": (".verdicts.metrics", None),
@@ -53,7 +54,7 @@ __all__ = [*_WHERE, "pytree", "registry"]  # noqa: PLE0604 (the lazy names, from
 class _Alias(importlib.abc.MetaPathFinder, importlib.abc.Loader):
     """Imports ``quadftc_jax.<old>`` as the module at its new path (the same module object), warning once."""
 
-    specs: dict = {}
+    specs: ClassVar[dict] = {}
 
     def find_spec(self, fullname, path=None, target=None):
         head, _, name = fullname.partition(".")

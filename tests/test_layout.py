@@ -108,7 +108,7 @@ def test_the_first_import_of_a_former_path_warns(tmp_path):
     import sys
 
     code = "import warnings; warnings.simplefilter('error'); import quadftc_jax.params"
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert p.returncode != 0 and "DeprecationWarning: quadftc_jax.params moved to quadftc_jax.model.params" in p.stderr
 
 

@@ -5,8 +5,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from quadftc_jax import numerics
-from quadftc_jax.numerics import once
 from quadftc_jax.loop.sim import DIVERGED, State, run_ok
+from quadftc_jax.numerics import once
 
 # jitted, as the simulator runs them (one program each instead of one per primitive)
 asin, atan2, sincos = (jax.jit(f) for f in (numerics.asin, numerics.atan2, numerics.sincos))

@@ -10,7 +10,6 @@ import time
 import types
 
 import jax
-
 import pytest
 
 from quadftc_jax.tools import clock

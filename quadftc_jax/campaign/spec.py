@@ -242,7 +242,7 @@ def from_dict(d: dict, runs: int | None = None, controllers: list[str] | None = 
     if "ppf" in d:  # only when given, so the digest of a campaign without one is unchanged
         raw["ppf"] = {} if mu0 is None else {"mu0": "auto", "r0": r0} if mu0 == "auto" else {"mu0": list(mu0)}
     n_faults = len(f.vary.fault)
-    if (f.wind is not None or f.vary.wind is not None) and not any("d_lin" in x.name for x in dists):
+    if (f.wind is not None or f.vary.wind is not None) and not any(x.name.startswith("vehicle.d_lin") for x in dists):
         warn_windless((0.0, 0.0, 0.0) if af is None else af.d_lin)
     return CampaignSpec(name=f.campaign.name, scenario=scen, runs=n, seed=seed, controllers=tuple(ctrls), sim=sim,
                         dists=tuple(dists), n_faults=n_faults, requirements=reqs, raw=raw, mu0=mu0, r0=r0,

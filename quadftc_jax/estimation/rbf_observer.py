@@ -11,9 +11,9 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from quadftc_jax.interface import Estimator, EstOut
-from quadftc_jax.numerics import once, usum
 from quadftc_jax.model.dynamics import gyro, inertia_ratios
 from quadftc_jax.model.params import ObserverParams
+from quadftc_jax.numerics import once, usum
 
 N_NEURONS = 5
 

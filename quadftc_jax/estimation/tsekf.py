@@ -35,10 +35,10 @@ import jax
 import jax.numpy as jnp
 
 from quadftc_jax.interface import Estimator, EstOut
-from quadftc_jax.numerics import usum
 from quadftc_jax.model.dynamics import gyro, inertia_ratios, thrust_axis
 from quadftc_jax.model.params import TSEKFParams
 from quadftc_jax.model.sensors import measure
+from quadftc_jax.numerics import usum
 
 _XB, _SG, _PB, _PS, _V = 0, 1, slice(2, 8), slice(8, 14), slice(14, 20)
 

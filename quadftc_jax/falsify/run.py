@@ -83,8 +83,9 @@ def refly(entry: dict, path: str, reqs, requirement: str | None) -> dict:
 
 
 def headline(worst: dict, fails: list) -> dict | None:
-    """The worst failure that holds in both precisions (lowest margin, <= 0, and <= 0 in float64), or None."""
-    held = [e for e in [worst, *fails] if e["objective"] <= 0 and e.get("float64", e["objective"]) <= 0]
+    """The worst failure re-flown that holds in both precisions (lowest margin, <= 0, and <= 0 in float64), or
+    None (none re-flown: ``[falsify] verify = false``, or none written)."""
+    held = [e for e in [worst, *fails] if "float64" in e and e["objective"] <= 0 and e["float64"] <= 0]
     return min(held, key=lambda e: e["objective"]) if held else None
 
 

@@ -39,7 +39,7 @@ class Space:
     group: str  # its gains group (a field of Params, or a key of Params.plugins)
     free: tuple  # the tuned fields
     log: tuple  # per free field: log-uniform (its low bound > 0 on every channel) or uniform
-    fields: tuple  # the group's float fields: what a gains file written by the tuner holds
+    fields: tuple  # the group's numeric fields: what a gains file written by the tuner holds
 
     @property
     def coupled(self) -> bool:
@@ -52,7 +52,7 @@ def space_of(decl, base, free, bounds: dict) -> tuple[Space, dict]:
     bounds (``decl.tunable``, resolved by the caller when a callable). Raises ValueError naming the gain."""
     b = check_bounds(free, bounds, base, decl.gains)
     log = tuple(bool(np.all(b[n][0] > 0)) for n in free)
-    fields = tuple(f.name for f in dataclasses.fields(base) if np.asarray(getattr(base, f.name)).dtype.kind == "f")
+    fields = tuple(f.name for f in dataclasses.fields(base) if np.asarray(getattr(base, f.name)).dtype.kind in "fiub")
     return Space(decl.name, decl.gains, tuple(free), log, fields), b
 
 

@@ -41,12 +41,19 @@ def write_gains(path: str, gains, note: str, space: Space) -> None:
     head = ["# (6,) arrays: x, y, z, phi, theta, psi; c: (3,) phi, theta, psi"] if space.coupled else []
     lines = [f"# {note}", *head, f"[{space.group}]"]
     for n in space.fields:
-        x = np.asarray(getattr(gains, n), dtype=np.float64)
-        vals = ", ".join(repr(float(v)) for v in x.ravel())
-        lines.append(f"{n} = [{vals}]" if x.ndim else f"{n} = {float(x)!r}")
+        lines.append(f"{n} = {_toml(np.asarray(getattr(gains, n)))}")
     with open(path, "w") as f:
         f.write("\n".join(lines) + "\n")
 
+
+
+def _toml(x: np.ndarray) -> str:
+    """A TOML value of any shape, floats exactly (repr), integers and booleans as themselves."""
+    if x.ndim:
+        return "[" + ", ".join(_toml(v) for v in x) + "]"
+    if x.dtype.kind == "b":
+        return "true" if x else "false"
+    return str(int(x)) if x.dtype.kind in "iu" else repr(float(x))
 
 
 def measure(p: Problem) -> dict:
@@ -183,8 +190,11 @@ def _tune(tc: TuneConfig, config_path: str, out: str, resume: bool, stream, skip
                "(heldout.gains = \"best\")")
     with clock.phase("writing"):
         label = registry.controller(tc.space.controller).label.split(" (")[0]
-        _write_tuned(out, tuned, f"{label} ({tc.space.controller}) gains tuned by `quadftc tune "
-                                 f"{configs.shown(config_path)}`: {how}", tc.space)
+        c = tc.space.controller
+        spec = c if c in registry.CONTROLLERS else tc.raw["gains"]["controller"]
+        flag = "" if c == "anftsmc" else f" --controller {spec}"
+        _write_tuned(out, tuned, f"{label} gains tuned by `quadftc tune {configs.shown(config_path)}{flag}`: {how}",
+                     tc.space)
         write_gains(os.path.join(out, "initial_gains.toml"), tc.base, "the initial gains of the tune config", tc.space)
     _say(stream, f"held-out proof campaign: {tc.heldout_spec.runs} runs x {tc.cfg.horizon:g} s, initial and tuned "
                  f"gains ({how})")

@@ -41,7 +41,6 @@ class TuneConfig:
     val_spec: object  # the validation set (runs = validation.n, seed = validation.seed)
     heldout_spec: object  # the held-out proof campaign (runs = heldout.runs)
     params: Params  # the campaign's Params (the vehicle's) with [gains.initial]: the initial gains
-    initial: dict  # the [gains.initial] table ({field: value}), as a gains file's [<group>] table
     train: dict
     heldout: dict
     weights: tuple
@@ -143,6 +142,15 @@ def _space(f, d: dict, spec, root: str | None) -> tuple[Params, tuple, dict, Spa
     return params, free, bounds, space
 
 
+def _file_controller(spec, root: str | None) -> str | None:
+    """The name of the controller a tune file's ``gains.controller`` names, or None where it names none that
+    loads (``--controller`` then replaces it)."""
+    try:
+        return registry.controller(registry.relative_to(spec, root or "")).name if isinstance(spec, str) else None
+    except registry.PluginError:
+        return None
+
+
 def from_dict(d: dict, starts: int | None = None, controller: str | None = None,
               root: str | None = None) -> TuneConfig:
     """Check a parsed tune config (``formats.schema.tune.TuneFile``); ``starts`` overrides ``train.starts``
@@ -156,13 +164,13 @@ def from_dict(d: dict, starts: int | None = None, controller: str | None = None,
     if controller is not None and isinstance(d, dict) and isinstance(d.get("gains", {}), dict):
         g = d.get("gains") or {}
         try:
-            same = registry.controller(registry.absolute(controller)).name == registry.controller(
-                registry.relative_to(g.get("controller", "anftsmc"), root or "")).name
+            name = registry.controller(registry.absolute(controller)).name
         except registry.PluginError as e:
             raise ConfigError(f"--controller: {e}") from None
-        dropped = () if same else tuple(f"gains.{k}" for k in ("free", "bounds", "initial") if k in g)
-        d = {**d, "gains": {**{k: v for k, v in g.items() if f"gains.{k}" not in dropped},
-                            "controller": registry.absolute(controller)}}
+        if name != _file_controller(g.get("controller", "anftsmc"), root):  # the same one: the file as it is
+            dropped = tuple(f"gains.{k}" for k in ("free", "bounds", "initial") if k in g)
+            d = {**d, "gains": {**{k: v for k, v in g.items() if f"gains.{k}" not in dropped},
+                                "controller": registry.absolute(controller)}}
     f = read(TuneFile, d, names={"heldout.vary.": "heldout: vary.", "gains.controller": "--controller"}
              if controller is not None else {"heldout.vary.": "heldout: vary."})
     try:  # the tuned controller loads before its campaigns are read
@@ -176,10 +184,9 @@ def from_dict(d: dict, starts: int | None = None, controller: str | None = None,
     h = _horizon(f.train, f.objective, train_spec.sim)
     o, opt = f.objective, f.optimizer.model_dump()
     make_optimizer(opt["name"], opt["learning_rate"], opt["schedule"], opt["steps"], opt["clip_norm"])
-    initial = d.get("gains", {}).get("initial", {})
     params, free, bounds, space = _space(f, d, train_spec, root)
     return TuneConfig(raw=d, train_spec=train_spec, val_spec=val_spec, heldout_spec=heldout_spec, params=params,
-                      initial=initial, train={**f.train.model_dump(), "horizon": h},
+                      train={**f.train.model_dump(), "horizon": h},
                       heldout={**f.heldout.model_dump(), "vary": held},
                       weights=tuple(float(getattr(o.weights, k)) for k in TERMS),
                       spec=ObjectiveSpec(float(o.time_power), float(o.ppf_start), o.aggregate, float(o.cvar_frac),

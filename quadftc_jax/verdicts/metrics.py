@@ -19,12 +19,12 @@ import numpy as np
 
 from quadftc_jax.control.ppf import ratio
 from quadftc_jax.loop import single_run
-from quadftc_jax.numerics import time_sum
 from quadftc_jax.loop.sim import Record, has_estimate
 from quadftc_jax.model.faults import CHANNELS, NONE
 from quadftc_jax.model.params import PPF, SimConfig
 from quadftc_jax.model.payload import EXP
 from quadftc_jax.model.scenarios import Scenario
+from quadftc_jax.numerics import time_sum
 from quadftc_jax.pytree import cast_floats
 
 POS_TOL = 0.05  # settling band of position errors [m]
