@@ -29,9 +29,11 @@ def pytest_configure(config):
 # The slowest test files (one worker's wall time on 2 cores, measured), slowest first; the others follow in
 # collection order. With --no-loadscope-reorder (pyproject) the workers take files in this order as they
 # free up, so the last files to start are short ones and the two workers end close together.
-SLOWEST_FIRST = ("tests/test_sim.py", "tests/test_digital.py", "tests/campaign/test_ray.py", "tests/test_examples.py",
-                 "tests/test_api_examples.py", "tests/tune/test_any_controller.py",
-                 "tests/test_cache.py", "tests/test_plugin_errors.py", "tests/test_vehicle_files.py",
+SLOWEST_FIRST = ("tests/test_sim.py", "tests/test_digital.py", "tests/campaign/test_ray.py",
+                 "tests/tune/test_gradient.py", "tests/test_examples.py", "tests/test_cache.py",
+                 "tests/test_plugin_errors.py",
+                 "tests/tune/test_any_controller.py", "tests/test_api_examples.py", "tests/test_vehicle_files.py",
+                 "tests/falsify/test_counterexample.py",
                  "tests/test_reference_files.py", "tests/test_references_fly.py", "tests/tune/test_training.py",
                  "tests/campaign/test_control_rate.py", "tests/campaign/test_run.py",
                  "tests/test_bench.py", "tests/test_lanes.py", "tests/falsify/test_search.py", "tests/test_batch.py",

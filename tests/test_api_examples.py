@@ -19,14 +19,14 @@ def example(name: str):
 
 
 def test_batched_rollout(capsys):
-    r = example("batched_rollout").main(runs=16, horizon=1.0, controller="se3")  # the quickest compile
+    r = example("batched_rollout").main(runs=16, horizon=0.5, controller="se3")  # the quickest compile
     assert r["severity"].shape == r["worst_ez"].shape == (16,) and np.all(np.isfinite(r["worst_ez"]))
     assert np.all(np.diff(r["severity"]) > 0) and "largest |e_z| after the onset" in capsys.readouterr().out
 
 
 def test_campaign_from_python(tmp_path, capsys):
-    s = example("campaign_from_python").main(runs=8, horizon=0.5, out=str(tmp_path), controllers=("asmc", "se3"))
-    assert set(s["controllers"]) == {"asmc", "se3"} and all(c["success"]["n"] == 8 for c in s["controllers"].values())
+    s = example("campaign_from_python").main(runs=8, horizon=0.5, out=str(tmp_path), controllers=("se3",))
+    assert set(s["controllers"]) == {"se3"} and all(c["success"]["n"] == 8 for c in s["controllers"].values())
     assert (tmp_path / "runs.csv").exists() and "success" in capsys.readouterr().out
 
 

@@ -35,12 +35,18 @@ def _short_copy(tmp_path, horizon: float = 1.0) -> str:
 
 
 def test_the_example_campaign_flies_the_pid_beside_the_builtins(tmp_path, capsys):
+    """The file names the PID beside the three built-ins; flown here beside SE(3) only (a built-in's program
+    compiles in tens of seconds on 2 cores, and each is flown beside plug-ins in tests/test_plugin_errors.py)."""
+    from quadftc_jax.campaign import spec as cspec
+
+    path = _short_copy(tmp_path)
+    assert cspec.load(path).controllers == ("anftsmc", "asmc", "se3", "pid")
     out = str(tmp_path / "c")
-    assert main(["campaign", _short_copy(tmp_path), "--runs", "16", "--out", out, "--quiet"]) == 0, \
+    assert main(["campaign", path, "--runs", "16", "--controllers", f"se3,{PID}", "--out", out, "--quiet"]) == 0, \
         capsys.readouterr().err
     with open(os.path.join(out, "summary.json")) as f:
         s = json.load(f)
-    assert list(s["controllers"]) == ["anftsmc", "asmc", "se3", "pid"]
+    assert list(s["controllers"]) == ["se3", "pid"]
     assert all(r["runs"] == 16 for r in s["controllers"].values())
 
 

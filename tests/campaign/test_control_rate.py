@@ -13,9 +13,9 @@ import pytest
 
 from quadftc_jax import campaign, configs
 from quadftc_jax.campaign import execute, results
+from quadftc_jax.campaign.execute import logged_fn
 from quadftc_jax.campaign.labels import label
 from quadftc_jax.campaign.plots import _groups, draw
-from quadftc_jax.campaign.run import _logged_fn
 from quadftc_jax.campaign.sampling import grid_index, sample
 from quadftc_jax.campaign.stats import wilson
 from quadftc_jax.formats.tables import read_toml
@@ -81,7 +81,7 @@ def flown(tmp_path_factory):
     sizes = {v: execute._chunk_fn(c, varied, spec.requirements)._cache_size() for v, c in cfgs.items()}
     flown = {"grid": grid, "compiles": sizes, 0.0: _run(tmp_path_factory, "c0"),
              100.0: _run(tmp_path_factory, "c100", sim="control_rate = 100", **every)}
-    flown["logged"] = {v: _logged_fn(c, varied)._cache_size() for v, c in cfgs.items()}  # the c100 campaign's too
+    flown["logged"] = {v: logged_fn(c, varied)._cache_size() for v, c in cfgs.items()}  # the c100 campaign's too
     return flown
 
 

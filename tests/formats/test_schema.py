@@ -140,6 +140,10 @@ def _missing(schema, defs, value, where=""):
 
 
 def _format(d: dict) -> str:
+    from quadftc_jax import configs
+
+    if d and set(d) <= configs.GAINS_GROUPS:
+        return "gains"
     if {"train", "optimizer", "gradient_free", "objective"} & set(d):
         return "tune"
     if "falsify" in d:
