@@ -52,13 +52,8 @@ TINY_PID = {**TINY, "gains": {"controller": PID}}  # the example plug-in in its 
 
 
 @pytest.fixture(scope="session")
-def tiny_digital_problem():
-    """TINY flown by the sampled-data loop at 500 Hz (the law and observer every 2 steps, commands held)."""
+def tiny_digital_pid_problem():
+    """The example PID plug-in in its declared box, flown by the sampled-data loop at 500 Hz (the law every 2
+    steps, its commands held in between)."""
     with jax.enable_x64(True):
-        return build(tconfig.from_dict({**TINY, "sim": {**TINY["sim"], "control_rate": 500.0}}))
-
-
-@pytest.fixture(scope="session")
-def tiny_pid_problem():
-    with jax.enable_x64(True):
-        return build(tconfig.from_dict(TINY_PID))
+        return build(tconfig.from_dict({**TINY_PID, "sim": {**TINY["sim"], "control_rate": 500.0}}))

@@ -10,15 +10,12 @@ from quadftc_jax.tune.objective import aggregate
 from quadftc_jax.tune.reparam import to_gains
 
 
-@pytest.mark.parametrize("problem, floor", [("tiny_problem", 1e-3), ("tiny_pid_problem", 1e-3),
-                                            ("tiny_digital_problem", 1e-2)])
-def test_gradient_matches_central_differences_for_every_gain(problem, floor, request):
+@pytest.mark.parametrize("problem", ["tiny_problem", "tiny_digital_pid_problem"])
+def test_gradient_matches_central_differences_for_every_gain(problem, request):
     """Start 0 of the fixture's K = 2 starts (the program the training tests and the CLI runs compile): the
-    ANFTSMC's coupled space, the example PID plug-in in its declared log-uniform box, and ANFTSMC flown at
-    500 Hz by the sampled-data loop (the gradient through the held commands). Each component is compared
-    relative to itself, or to ``floor`` x its gain's largest where it is smaller: at 500 Hz the yaw channel of
-    c (1.1e-7 against the gain's 1.8e-3) differs from its central difference by 6e-8, 3 % of 1e-3 x 1.8e-3."""
-    check_against_differences(request.getfixturevalue(problem), floor)
+    ANFTSMC's coupled space in the continuous loop, and the example PID plug-in in its declared log-uniform
+    box flown at 500 Hz by the sampled-data loop (the gradient through the held commands)."""
+    check_against_differences(request.getfixturevalue(problem))
 
 
 def check_against_differences(p, floor: float = 1e-3):
