@@ -85,15 +85,7 @@ class Clock:
         """{phase: seconds} for ``PHASES`` and ``wall``, up to now."""
         now = time.time()
         with self._lock:
-            spans = sorted((max(a, self.origin), min(b, now)) for a, b in self._spans)
-        merged: list[list[float]] = []
-        for a, b in spans:
-            if b <= a:
-                continue
-            if merged and a <= merged[-1][1]:
-                merged[-1][1] = max(merged[-1][1], b)
-            else:
-                merged.append([a, b])
+            merged = _union(self._spans, self.origin, now)
         starts = [a for a, _ in merged]
         before = [0.0]  # compile seconds before merged span i
         for a, b in merged:
@@ -122,15 +114,23 @@ def _on_span(event: str, start_time: float, end_time: float, **kwargs) -> None:
         _thread.__dict__.setdefault("spans", []).append((start_time, end_time))
 
 
+def _union(spans, lo: float, hi: float) -> list[list[float]]:
+    """The spans [(start, end)] clipped to [lo, hi] and merged where they overlap, in time order."""
+    merged: list[list[float]] = []
+    for a, b in sorted((max(a, lo), min(b, hi)) for a, b in spans):
+        if b <= a:
+            continue
+        if merged and a <= merged[-1][1]:
+            merged[-1][1] = max(merged[-1][1], b)
+        else:
+            merged.append([a, b])
+    return merged
+
+
 def thread_compile_s(since: float) -> float:
-    """Seconds this thread spent compiling (the merged compile spans, as ``split`` counts them) from ``since``
+    """Seconds this thread spent compiling (its merged compile spans, as ``split`` counts them) from ``since``
     (a ``time.time()`` value) to now; 0 outside the CLI's clock."""
-    total, end = 0.0, since
-    for a, b in sorted(s for s in getattr(_thread, "spans", []) if s[1] > since):
-        a = max(a, end)
-        if b > a:
-            total, end = total + b - a, b
-    return total
+    return sum(b - a for a, b in _union(getattr(_thread, "spans", []), since, time.time()))
 
 
 def start(from_process_start: bool) -> Clock:

@@ -19,7 +19,8 @@ from quadftc_jax.campaign import results, stats
 SETS = ("initial", "tuned")
 
 
-def _value(v) -> str:
+def toml_value(v) -> str:
+    """A TOML value of a number (floats exactly, by repr), bool, string, list or dict (inline)."""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, (int, float)):
@@ -27,9 +28,9 @@ def _value(v) -> str:
     if isinstance(v, str):
         return json.dumps(v)
     if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_value(x) for x in v) + "]"
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
     if isinstance(v, dict):
-        return "{" + ", ".join(f"{k} = {_value(x)}" for k, x in v.items()) + "}"
+        return "{" + ", ".join(f"{k} = {toml_value(x)}" for k, x in v.items()) + "}"
     raise TypeError(f"cannot write {type(v).__name__} to TOML")
 
 
@@ -38,7 +39,7 @@ def dumps(d: dict) -> str:
     lines = []
     for sec, t in d.items():
         lines.append(f"[{sec}]")
-        lines += [f"{k} = {_value(v)}" for k, v in t.items()]
+        lines += [f"{k} = {toml_value(v)}" for k, v in t.items()]
         lines.append("")
     return "\n".join(lines)
 

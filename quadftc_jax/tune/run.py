@@ -41,19 +41,10 @@ def write_gains(path: str, gains, note: str, space: Space) -> None:
     head = ["# (6,) arrays: x, y, z, phi, theta, psi; c: (3,) phi, theta, psi"] if space.coupled else []
     lines = [f"# {note}", *head, f"[{space.group}]"]
     for n in space.fields:
-        lines.append(f"{n} = {_toml(np.asarray(getattr(gains, n)))}")
+        lines.append(f"{n} = {proof.toml_value(np.asarray(getattr(gains, n)).tolist())}")
     with open(path, "w") as f:
         f.write("\n".join(lines) + "\n")
 
-
-
-def _toml(x: np.ndarray) -> str:
-    """A TOML value of any shape, floats exactly (repr), integers and booleans as themselves."""
-    if x.ndim:
-        return "[" + ", ".join(_toml(v) for v in x) + "]"
-    if x.dtype.kind == "b":
-        return "true" if x else "false"
-    return str(int(x)) if x.dtype.kind in "iu" else repr(float(x))
 
 
 def measure(p: Problem) -> dict:
